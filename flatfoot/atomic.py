@@ -1,0 +1,55 @@
+"""Write files so that a reader never sees half of one: write to a temporary sibling, then rename."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Iterator
+
+
+@contextmanager
+def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
+    """Yield a temporary path beside ``path``; on success it is renamed onto ``path``, on error removed."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part" + path.suffix, dir=path.parent)
+    os.close(fd)
+    tmp = Path(tmp)
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+def write_bytes(path: str | os.PathLike, data: bytes) -> Path:
+    with atomic_path(path) as tmp:
+        tmp.write_bytes(data)
+    return Path(path)
+
+
+def write_text(path: str | os.PathLike, text: str) -> Path:
+    return write_bytes(path, text.encode("utf-8"))
+
+
+def _plain(value):
+    """Turn numpy scalars into Python ones and non-finite floats into None (JSON has no NaN)."""
+    if hasattr(value, "item") and not isinstance(value, (list, tuple, dict)):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def write_summary(path: str | os.PathLike, summary: dict) -> Path:
+    """Write a notebook's ``summary.json``: a flat dictionary of figures with units in the key names."""
+    bad = [k for k, v in summary.items() if isinstance(v, (dict, list, tuple))]
+    if bad:
+        raise ValueError(f"summary.json must be flat; nested values under {bad}")
+    plain = {str(k): _plain(v) for k, v in summary.items()}
+    return write_text(path, json.dumps(plain, indent=2, sort_keys=True) + "\n")
