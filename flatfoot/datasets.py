@@ -16,6 +16,7 @@ import csv
 import hashlib
 import os
 import sys
+import tomllib
 import urllib.error
 import urllib.request
 from dataclasses import dataclass
@@ -54,6 +55,13 @@ def manifest(name: str) -> list[DataFile]:
     with open(path, newline="") as fh:
         return [DataFile(r["file"], r["sha256"], int(r["bytes"]), r["source_repo"], r["source_commit"],
                          r["source_path"]) for r in csv.DictReader(fh)]
+
+
+def metadata(name: str) -> dict:
+    """Title, licence, credit line and citation of dataset ``name`` (``data/datasets/<name>.toml``)."""
+    path = paths.DATA / "datasets" / f"{name}.toml"
+    with open(path, "rb") as fh:
+        return tomllib.load(fh)
 
 
 def sha256(path: Path) -> str:

@@ -94,7 +94,13 @@ class Patient:
     pressure_file: Path | None
     length_unit: str
     mirrored: bool  #: True when a left foot was mirrored (x → −x) to a right foot
+    dataset: str | None = None  #: the known dataset the files come from, if any
     notes: list[str] = field(default_factory=list)
+
+    @property
+    def credit(self) -> str | None:
+        """The credit line the data's licence requires wherever it is shown (None for the user's own data)."""
+        return datasets.metadata(self.dataset)["credit"] if self.dataset else None
 
     @property
     def id(self) -> str:
@@ -213,11 +219,11 @@ def load_patient(folder: str | Path) -> Patient:
         _fail(toml, f"[units] length = {unit!r} cannot be converted to mm; use one of mm, cm, m, in")
     scale = LENGTH_UNITS_MM[unit.strip().lower()]
 
-    base = toml.parent
+    base, dataset = toml.parent, None
     if "files" in doc and "dataset" in doc["files"]:
-        name = doc["files"]["dataset"]
+        name = dataset = str(doc["files"]["dataset"])
         try:
-            base = datasets.dataset_dir(str(name))
+            base = datasets.dataset_dir(name)
         except datasets.DatasetError as err:
             _fail(toml, f"[files] dataset = {name!r}: {err}")
 
@@ -248,7 +254,7 @@ def load_patient(folder: str | Path) -> Patient:
             _fail(toml, "missing key [pressure] file")
         pressure = _resolve(toml, base, "[pressure] file", doc["pressure"]["file"])
 
-    notes = [f"left foot mirrored to a right foot (x → −x)"] if mirror else []
+    notes = ["left foot mirrored to a right foot (x → −x)"] if mirror else []
     if scale != 1.0:
         notes.append(f"lengths converted from {unit} to mm (×{scale:g})")
-    return Patient(toml, subject, meshes, bone_files, skin, skin_file, cut, pressure, unit, mirror, notes)
+    return Patient(toml, subject, meshes, bone_files, skin, skin_file, cut, pressure, unit, mirror, dataset, notes)

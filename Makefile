@@ -1,0 +1,104 @@
+# flatfoot — build the book, run the tests. `make help` lists the targets.
+#
+#   make book [PATIENT=<folder>] [PROFILE=paper|ci] [DATA=<data dir>]
+#   make test
+#
+# Make's own dependencies decide what is stale: an executed notebook is rebuilt only when the notebook,
+# the package sources, the project's data tables, the patient's input files or the profile change.
+
+SHELL := /bin/bash
+.SHELLFLAGS := -eu -o pipefail -c
+.DEFAULT_GOAL := help
+
+PYTHON  ?= python3
+VENV    := .venv
+PY      := $(abspath $(VENV))/bin/python
+PIP     := $(PY) -m pip --isolated --disable-pip-version-check
+ENV     := $(VENV)/.installed
+
+PATIENT ?= data/patients/bodyparts3d_right_foot
+PROFILE ?= paper
+# Folder holding known datasets; CI and developers use ../shared/data. Empty: user cache, then download.
+DATA    ?= $(if $(FLATFOOT_DATA),$(FLATFOOT_DATA),$(if $(wildcard ../shared/data),$(abspath ../shared/data),))
+export FLATFOOT_DATA := $(DATA)
+export VTK_DEFAULT_OPENGL_WINDOW := vtkEGLRenderWindow
+export PYVISTA_OFF_SCREEN := true
+export PYVISTA_JUPYTER_BACKEND := static
+export MPLBACKEND := agg
+
+PATIENT_NAME := $(notdir $(abspath $(PATIENT)))
+RUN      := build/executed/$(PROFILE)/$(PATIENT_NAME)
+STAMP    := build/inputs/$(PATIENT_NAME).sha256
+NOTEBOOKS := $(sort $(wildcard notebooks/[0-9][0-9]_*.ipynb))
+EXECUTED := $(patsubst notebooks/%,$(RUN)/%,$(NOTEBOOKS))
+SOURCES  := $(wildcard flatfoot/*.py) $(shell find data -type f 2>/dev/null) pyproject.toml
+PHANTOM  := build/patients/phantom
+
+.PHONY: help env book execute test bench lock clean phantom data-check FORCE
+
+help:
+	@echo "make book   [PATIENT=folder] [PROFILE=paper|ci] [DATA=dir]  execute the notebooks, build book/_build/html"
+	@echo "make test                                                    run the test suite (includes notebook smoke runs)"
+	@echo "make bench                                                   print the benchmark table"
+	@echo "make phantom                                                 write the synthetic phantom patient to $(PHANTOM)"
+	@echo "make lock                                                    re-resolve requirements.in into environment.lock"
+	@echo "make clean                                                   remove build outputs (keeps .venv)"
+
+# --- environment: a local virtual environment from the lock, the package, the 'flatfoot' kernel ---------
+env: $(ENV)
+$(ENV): environment.lock pyproject.toml
+	@$(PYTHON) -c 'import sys; sys.exit(0 if sys.version_info[:2] == (3, 11) else "flatfoot needs Python 3.11 (set PYTHON=python3.11)")'
+	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PIP) install --quiet --require-hashes --no-deps -r environment.lock
+	$(PIP) install --quiet --no-deps --no-build-isolation -e .
+	$(PY) -m flatfoot.cli install-kernel
+	@touch $@
+
+lock: $(ENV)
+	$(VENV)/bin/uv pip compile requirements.in --generate-hashes --python-version 3.11 \
+	  --python-platform x86_64-manylinux_2_35 --no-header -o environment.lock
+
+# --- patients ---------------------------------------------------------------------------------------------
+phantom: $(PHANTOM)/patient.toml
+$(PHANTOM)/patient.toml: flatfoot/phantom.py $(wildcard data/phantom/*) | $(ENV)
+	$(PY) -m flatfoot.cli phantom $(PHANTOM)
+
+# Digest of the patient's input files, rewritten only when they change (so it is a content dependency).
+$(STAMP): FORCE $(PATIENT)/patient.toml | $(ENV)
+	@$(PY) -m flatfoot.cli inputs-digest $(PATIENT) --out $@
+
+data-check: | $(ENV)
+	$(PY) -m flatfoot.cli check-patient $(PATIENT)
+
+# --- notebooks → executed notebooks (papermill, kernel 'flatfoot') ----------------------------------------
+execute: $(EXECUTED)
+$(RUN)/%.ipynb: notebooks/%.ipynb $(SOURCES) params/$(PROFILE).yaml $(STAMP) | $(ENV)
+	@mkdir -p $(@D)
+	@echo "── executing $< (patient $(PATIENT_NAME), profile $(PROFILE))"
+	$(PY) -m papermill $< $(@D)/.$(@F).part.ipynb -k flatfoot --cwd notebooks --log-level WARNING --no-progress-bar \
+	  -f params/$(PROFILE).yaml -p patient $(abspath $(PATIENT)) -p build_dir $(abspath build)
+	$(PY) -m flatfoot.cli check-executed $(@D)/.$(@F).part.ipynb
+	@mv $(@D)/.$(@F).part.ipynb $@
+
+# Each chapter may read what earlier chapters wrote: execute them in order.
+$(foreach pair,$(join $(wordlist 2,999,$(EXECUTED)),$(addprefix :,$(EXECUTED))),$(eval $(pair)))
+
+# --- the book (Jupyter Book 1.x, execution off, MathJax served locally) ------------------------------------
+book: book/_build/html/index.html
+book/_build/html/index.html: $(EXECUTED) $(wildcard book/*.md book/*.yml) | $(ENV)
+	@rm -rf book/executed && mkdir -p book/executed && cp $(EXECUTED) book/executed/
+	$(VENV)/bin/jupyter-book build book --keep-going --quiet
+	$(PY) -m flatfoot.cli check-html book/_build/html
+	@echo "book: $(abspath $@)"
+
+# --- tests and benchmarks ----------------------------------------------------------------------------------
+test: $(ENV)
+	$(PY) -m pytest -q
+
+bench: $(ENV)
+	$(PY) -m flatfoot.cli bench --profile $(PROFILE)
+
+clean:
+	rm -rf build book/_build book/executed
+
+FORCE:

@@ -1,0 +1,162 @@
+"""Command line of the build: ``python -m flatfoot.cli <command>`` (also installed as ``flatfoot``).
+
+Errors in user input (a patient folder, a dataset) print one line and exit with status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import sys
+from pathlib import Path
+
+from . import atomic, datasets, paths
+from .patient import PatientError, load_patient
+
+
+def _check_patient(args) -> int:
+    patient = load_patient(args.folder)
+    print(f"{patient.toml_path}: patient '{patient.id}' OK: {len(patient.bones)} bones, "
+          f"skin {'given' if patient.skin is not None else 'absent (an envelope will be generated)'}"
+          + "".join(f"; {n}" for n in patient.notes))
+    return 0
+
+
+def _inputs_digest(args) -> int:
+    """Write a digest of everything the patient's results depend on; the file changes only if the inputs do."""
+    patient = load_patient(args.folder)
+    lines = [f"{datasets.sha256(f)}  {f}" for f in patient.input_files()]
+    text = "\n".join(lines) + "\n"
+    out = Path(args.out)
+    if not out.is_file() or out.read_text() != text:
+        atomic.write_text(out, text)
+    return 0
+
+
+def _install_kernel(args) -> int:
+    """Register the Jupyter kernel ``flatfoot`` with an absolute interpreter path and headless rendering."""
+    prefix = Path(sys.prefix)
+    spec = {
+        "argv": [sys.executable, "-m", "ipykernel_launcher", "-f", "{connection_file}"],
+        "display_name": "flatfoot",
+        "language": "python",
+        "env": {"VTK_DEFAULT_OPENGL_WINDOW": "vtkEGLRenderWindow", "PYVISTA_OFF_SCREEN": "true",
+                "PYVISTA_JUPYTER_BACKEND": "static", "MPLBACKEND": "agg"},
+        "metadata": {"debugger": False},
+    }
+    path = prefix / "share" / "jupyter" / "kernels" / "flatfoot" / "kernel.json"
+    atomic.write_text(path, json.dumps(spec, indent=1) + "\n")
+    print(f"kernel 'flatfoot' → {sys.executable} ({path})")
+    return 0
+
+
+def _phantom(args) -> int:
+    from .phantom import write_phantom
+
+    print(write_phantom(args.folder))
+    return 0
+
+
+def _fetch(args) -> int:
+    dest = Path(args.dest) if args.dest else paths.cache_dir() / args.name
+    datasets.fetch(args.name, dest)
+    problems = datasets.verify(dest, args.name)
+    if problems:
+        raise datasets.DatasetError(problems[0])
+    print(f"{dest}: dataset '{args.name}' complete and verified")
+    return 0
+
+
+def executed_problems(path: Path) -> list[str]:
+    """Error outputs or tracebacks in an executed notebook, one line each."""
+    nb = json.loads(path.read_text())
+    problems = []
+    for k, cell in enumerate(nb.get("cells", [])):
+        for out in cell.get("outputs", []):
+            text = "".join(out.get("text", "")) if isinstance(out.get("text", ""), list) else out.get("text", "")
+            if out.get("output_type") == "error":
+                problems.append(f"{path}: cell {k}: {out.get('ename')}: {out.get('evalue')}")
+            elif "Traceback (most recent call last)" in text:
+                problems.append(f"{path}: cell {k}: a traceback in the {out.get('name', 'output')} stream")
+    return problems
+
+
+def _check_executed(args) -> int:
+    problems = [p for f in args.notebooks for p in executed_problems(Path(f))]
+    for p in problems:
+        print(p, file=sys.stderr)
+    return 1 if problems else 0
+
+
+#: Remote scripts or stylesheets: the book must load nothing from the network.
+REMOTE_ASSET = re.compile(r"""<(?:script[^>]*\ssrc|link[^>]*\shref)=["'](?:https?:)?//[^"']+["']""", re.I)
+
+
+def html_problems(root: Path) -> list[str]:
+    """Remote assets, tracebacks or error outputs in the built HTML pages, one line each."""
+    problems = []
+    for page in sorted(root.rglob("*.html")):
+        html = page.read_text(errors="replace")
+        for m in REMOTE_ASSET.finditer(html):
+            if m.group(0).lower().startswith("<link") and "stylesheet" not in html[m.start():m.start() + 300]:
+                continue  # a plain hyperlink-like <link rel="canonical"> is no asset
+            problems.append(f"{page}: loads a remote asset: {m.group(0)[:120]}")
+        if "Traceback (most recent call last)" in html or 'class="output traceback' in html:
+            problems.append(f"{page}: contains a traceback")
+    return problems
+
+
+def _check_html(args) -> int:
+    problems = html_problems(Path(args.root))
+    for p in problems:
+        print(p, file=sys.stderr)
+    pages = len(list(Path(args.root).rglob("*.html")))
+    print(f"{args.root}: {pages} pages, {len(problems)} problems")
+    return 1 if problems else 0
+
+
+def _bench(args) -> int:
+    from .bench import main as bench_main
+
+    return bench_main(args.profile)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="flatfoot", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("check-patient", help="validate a patient folder")
+    p.add_argument("folder")
+    p.set_defaults(run=_check_patient)
+    p = sub.add_parser("inputs-digest", help="write the digest of a patient's input files")
+    p.add_argument("folder")
+    p.add_argument("--out", required=True)
+    p.set_defaults(run=_inputs_digest)
+    p = sub.add_parser("install-kernel", help="register the 'flatfoot' Jupyter kernel")
+    p.set_defaults(run=_install_kernel)
+    p = sub.add_parser("phantom", help="write the synthetic phantom patient folder")
+    p.add_argument("folder", nargs="?", default=str(paths.BUILD / "patients" / "phantom"))
+    p.set_defaults(run=_phantom)
+    p = sub.add_parser("fetch", help="download and verify a dataset")
+    p.add_argument("name", nargs="?", default="bodyparts3d_right_foot")
+    p.add_argument("--dest")
+    p.set_defaults(run=_fetch)
+    p = sub.add_parser("check-executed", help="fail if executed notebooks hold errors or tracebacks")
+    p.add_argument("notebooks", nargs="+")
+    p.set_defaults(run=_check_executed)
+    p = sub.add_parser("check-html", help="fail if the built book loads remote assets or shows tracebacks")
+    p.add_argument("root")
+    p.set_defaults(run=_check_html)
+    p = sub.add_parser("bench", help="print the benchmark table")
+    p.add_argument("--profile", default="paper")
+    p.set_defaults(run=_bench)
+    args = parser.parse_args(argv)
+    try:
+        return args.run(args)
+    except (PatientError, datasets.DatasetError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
