@@ -150,7 +150,7 @@ def load_mesh(path: Path, what: str, scale_mm: float = 1.0, mirror: bool = False
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            mesh = trimesh.load(path, force="mesh", process=True)
+            mesh = trimesh.load(path, force="mesh", process=False)
     except Exception as err:  # any reader failure becomes one line about this file
         _fail(path, f"{what}: unreadable mesh ({type(err).__name__}: {str(err).splitlines()[0] if str(err) else ''}); "
                     "re-export it as binary STL")
@@ -160,7 +160,8 @@ def load_mesh(path: Path, what: str, scale_mm: float = 1.0, mirror: bool = False
     if not np.isfinite(vertices).all():
         n = int((~np.isfinite(vertices)).any(axis=1).sum())
         _fail(path, f"{what}: {n} vertices have NaN or infinite coordinates; repair or re-export the mesh")
-    vertices = vertices * scale_mm
+    mesh.merge_vertices()  # STL stores each triangle's corners separately
+    vertices = np.asarray(mesh.vertices, dtype=float) * scale_mm
     faces = np.asarray(mesh.faces)
     if mirror:
         vertices[:, 0] *= -1.0

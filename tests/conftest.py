@@ -1,0 +1,47 @@
+"""Shared fixtures: the phantom patient (generated once per session) and the default BodyParts3D foot."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import pytest
+
+from flatfoot import datasets, paths
+from flatfoot.patient import load_patient
+from flatfoot.phantom import write_phantom
+
+DEFAULT_PATIENT = paths.DATA / "patients" / "bodyparts3d_right_foot"
+
+
+@pytest.fixture(scope="session")
+def phantom_dir(tmp_path_factory) -> Path:
+    return write_phantom(tmp_path_factory.mktemp("phantom"))
+
+
+@pytest.fixture(scope="session")
+def phantom(phantom_dir):
+    return load_patient(phantom_dir)
+
+
+@pytest.fixture(scope="session")
+def default_dataset() -> Path:
+    """The verified BodyParts3D files, from FLATFOOT_DATA or the user cache (never downloaded by tests)."""
+    try:
+        return datasets.dataset_dir("bodyparts3d_right_foot", download=False)
+    except datasets.DatasetError as err:
+        pytest.fail(f"the default patient's data are needed by the tests: {err} "
+                    "(run `make test` beside ../shared, or `make book` once to download them)")
+
+
+@pytest.fixture(scope="session")
+def default_patient(default_dataset):
+    return load_patient(DEFAULT_PATIENT)
+
+
+@pytest.fixture
+def patient_copy(phantom_dir, tmp_path):
+    """A fresh, writable copy of the phantom patient folder."""
+    dest = tmp_path / "patient"
+    shutil.copytree(phantom_dir, dest)
+    return dest

@@ -1,0 +1,75 @@
+"""Smoke runs of every numbered notebook on the ci profile, through the Makefile as `make book` runs them.
+
+Checks the papermill execution (kernel 'flatfoot'), the summary.json keys each issue names, and that make
+re-executes a notebook only when one of its inputs changed.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+
+from flatfoot import paths
+
+NOTEBOOKS = sorted(p.stem for p in (paths.ROOT / "notebooks").glob("[0-9][0-9]_*.ipynb"))
+#: The summary.json keys each chapter must write (named in the issues; keep them stable).
+SUMMARY_KEYS = {
+    "00_patient": {"n_bones", "n_surfaces", "all_inputs_watertight", "foot_length_mm", "body_mass_kg"},
+}
+
+
+def make(*args: str) -> subprocess.CompletedProcess:
+    env = {k: v for k, v in os.environ.items() if not k.startswith("MAKE")}
+    return subprocess.run(["make", "--no-print-directory", *args], cwd=paths.ROOT, capture_output=True, text=True,
+                          env=env, timeout=900)
+
+
+def summary(patient_id: str, notebook: str) -> dict:
+    return json.loads((paths.ROOT / "build" / "runs" / patient_id / notebook / "summary.json").read_text())
+
+
+def test_every_notebook_declares_its_summary_keys():
+    assert NOTEBOOKS and set(NOTEBOOKS) == set(SUMMARY_KEYS)
+
+
+@pytest.mark.notebooks
+@pytest.mark.parametrize("patient,patient_id", [("build/patients/phantom", "phantom"),
+                                                 ("data/patients/bodyparts3d_right_foot", "bodyparts3d_right_foot")])
+def test_notebooks_run_on_ci_profile(patient, patient_id):
+    run = make("execute", "PROFILE=ci", f"PATIENT={patient}")
+    assert run.returncode == 0, run.stdout[-3000:] + run.stderr[-3000:]
+    for nb in NOTEBOOKS:
+        got = summary(patient_id, nb)
+        assert SUMMARY_KEYS[nb] <= set(got), f"{nb}: missing {SUMMARY_KEYS[nb] - set(got)}"
+        executed = paths.ROOT / "build" / "executed" / "ci" / Path(patient).name / f"{nb}.ipynb"
+        assert json.loads(executed.read_text())["metadata"]["kernelspec"]["name"] == "flatfoot"
+    s = summary(patient_id, "00_patient")
+    assert s["n_bones"] == 28 and s["n_surfaces"] == 29
+    if patient_id == "phantom":
+        assert s["body_mass_kg"] == 70.0 and s["all_inputs_watertight"] is True
+    else:
+        assert s["body_mass_kg"] == 62.0 and s["foot_length_mm"] == pytest.approx(246.8, rel=0.01)
+    again = make("execute", "PROFILE=ci", f"PATIENT={patient}")
+    assert again.returncode == 0 and "executing" not in again.stdout, "nothing changed, so nothing may run again"
+
+
+@pytest.mark.notebooks
+def test_a_changed_patient_input_re_executes(tmp_path):
+    """Editing the patient's files (here its body mass) makes exactly that patient's notebooks stale."""
+    assert make("phantom").returncode == 0
+    folder = tmp_path / "phantom_copy"
+    shutil.copytree(paths.ROOT / "build" / "patients" / "phantom", folder)
+    toml = folder / "patient.toml"
+    toml.write_text(re.sub(r'^id = .*$', 'id = "phantom_copy"', toml.read_text(), flags=re.M))
+    first = make("execute", "PROFILE=ci", f"PATIENT={folder}", "NOTEBOOKS=notebooks/00_patient.ipynb")
+    assert first.returncode == 0 and "executing" in first.stdout, first.stderr[-2000:]
+    toml.write_text(re.sub(r'^body_mass_kg = .*$', "body_mass_kg = 81.5", toml.read_text(), flags=re.M))
+    second = make("execute", "PROFILE=ci", f"PATIENT={folder}", "NOTEBOOKS=notebooks/00_patient.ipynb")
+    assert second.returncode == 0 and "executing" in second.stdout
+    assert summary("phantom_copy", "00_patient")["body_mass_kg"] == 81.5
