@@ -1,0 +1,332 @@
+"""Dynamic integration of eq. 3 with CSM constraints and implicit penalty contact, and the static equilibrium.
+
+Equations (paper eq. 3, contact of eq. 4 added to the right-hand side):
+
+    u̇ = v
+    M v̇ − A L = −(K_ela u + K_vis v) + F_tendon + F_pen(u, z_g)
+    ë + 2ω ė + ω² e = 0,  e = Aᵀu − u_c(t)                     (CSM, :mod:`flatfoot.constraints`)
+    m_g z̈_g = F_g − Σ_i F_pen,i                                (rigid ground block, :mod:`flatfoot.contact`)
+
+Scheme: backward Euler in the acceleration a = v̇ over a step h (v₁ = v + h a, u₁ = u + h v + h² a).
+Its matrix S = M + h K_vis + h² K_ela is constant, so the free-DOF block S_ff is factorised once. The
+constrained DOFs follow the CSM equation in closed form; L = (S a − r) on them are the reactions.
+Contact is implicit and exact for the penalty law: with the contact-flexibility (Delassus) matrix
+W = P S_ff⁻¹ Pᵀ over the candidate nodes' normal DOFs, computed once by block solves, each step is one
+sparse solve plus a small dense active-set problem (:func:`flatfoot.contact.solve_penalty`).
+Backward Euler is unconditionally stable and dissipative: with damping the mechanical energy never
+exceeds the initial energy plus the work of the external forces, which every step checks.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+
+from . import solvers
+from .constraints import CSMConstraints
+from .contact import Ground, PenaltyContact, penetration, solve_penalty
+
+
+class SimulationDiverged(RuntimeError):
+    """The run produced NaN or energy out of nothing; the message says when and what."""
+
+
+@dataclass
+class Model:
+    """Everything the integrator needs, in SI units."""
+
+    nodes: np.ndarray  #: (n, 3) reference positions (m)
+    K: sp.csr_matrix  #: K_ela (N/m)
+    C: sp.csr_matrix  #: K_vis (N·s/m)
+    M: sp.spmatrix | np.ndarray  #: consistent inertia matrix, or lumped nodal masses (n,) (kg)
+    constraints: CSMConstraints
+    f_ext: np.ndarray | None = None  #: constant external forces, e.g. tendon pulls (3n,) (N)
+    contact: PenaltyContact | None = None
+    ground: Ground | None = None
+
+    def __post_init__(self):
+        n = 3 * len(self.nodes)
+        if self.K.shape != (n, n) or self.C.shape != (n, n):
+            raise ValueError(f"K and C must be {n} × {n} for {len(self.nodes)} nodes")
+        if isinstance(self.M, np.ndarray) and self.M.ndim == 1:
+            if self.M.shape != (len(self.nodes),) or (self.M <= 0).any():
+                raise ValueError("lumped masses must be positive, one per node")
+            self.M = sp.diags(np.repeat(self.M, 3)).tocsr()
+        self.M = sp.csr_matrix(self.M)
+        self.f_ext = np.zeros(n) if self.f_ext is None else np.asarray(self.f_ext, dtype=float)
+        if (self.contact is None) != (self.ground is None):
+            raise ValueError("contact and ground go together: give both or neither")
+        if self.contact is not None:
+            clash = np.intersect1d(self.contact.nodes, self.constraints.dofs // 3)
+            if len(clash):
+                raise ValueError(f"{len(clash)} contact candidate nodes are also constrained (e.g. node {clash[0]})")
+
+    @property
+    def n_dof(self) -> int:
+        return 3 * len(self.nodes)
+
+    def normal_heights(self, u: np.ndarray) -> np.ndarray:
+        """Height of every candidate node along the ground normal (m)."""
+        idx = self.contact.nodes
+        return (self.nodes[idx] + u.reshape(-1, 3)[idx]) @ self.ground.normal
+
+
+@dataclass
+class State:
+    t: float
+    u: np.ndarray  #: displacements (3n,) (m)
+    v: np.ndarray  #: velocities (3n,) (m/s)
+    ground_z: float = 0.0  #: ground surface height along its normal (m)
+    ground_w: float = 0.0  #: ground velocity (m/s)
+    contact_f: np.ndarray | None = None  #: penalty force per candidate node (N)
+    reactions: np.ndarray | None = None  #: constraint forces L on the constrained DOFs (N)
+
+    def reaction_forces(self, constraints: CSMConstraints, n_nodes: int) -> np.ndarray:
+        """Reaction force per node (n, 3); zero on unconstrained nodes."""
+        out = np.zeros(3 * n_nodes)
+        out[constraints.dofs] = self.reactions
+        return out.reshape(-1, 3)
+
+
+@dataclass
+class History:
+    """One row per recorded step; forces in N, energies in J, lengths in m."""
+
+    columns: tuple = ("t_s", "ground_force_N", "contact_force_N", "reaction_normal_N", "kinetic_J", "strain_J",
+                      "contact_J", "external_work_J", "max_penetration_m", "n_contact", "ground_height_m",
+                      "constraint_error_m")
+    rows: list = field(default_factory=list)
+
+    def array(self) -> np.ndarray:
+        return np.array(self.rows, dtype=float).reshape(-1, len(self.columns))
+
+    def frame(self):
+        import pandas as pd  # noqa: PLC0415
+
+        return pd.DataFrame(self.array(), columns=list(self.columns))
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.array()[:, self.columns.index(name)]
+
+
+@dataclass
+class Stepper:
+    """The factorised step matrix and contact flexibility for one model and one step size."""
+
+    model: Model
+    h: float
+    factor: solvers.Factor
+    free: np.ndarray
+    S_fc: sp.csr_matrix  #: free rows, constrained columns of S
+    S_c: sp.csr_matrix  #: constrained rows of S (for the reactions)
+    P: sp.csr_matrix | None  #: (n_cand, n_free) normal-DOF selection
+    Z: np.ndarray | None  #: S_ff⁻¹ Pᵀ, kept when it fits in memory
+    W: np.ndarray | None  #: P S_ff⁻¹ Pᵀ
+    setup_s: dict
+
+
+def _normal_selection(model: Model, free: np.ndarray) -> sp.csr_matrix:
+    pos = np.full(model.n_dof, -1, dtype=np.int64)
+    pos[free] = np.arange(len(free))
+    nodes, normal = model.contact.nodes, model.ground.normal
+    cols = pos[(3 * nodes[:, None] + np.arange(3)).ravel()]
+    rows = np.repeat(np.arange(len(nodes)), 3)
+    vals = np.tile(normal, len(nodes))
+    keep = vals != 0
+    return sp.csr_matrix((vals[keep], (rows[keep], cols[keep])), shape=(len(nodes), len(free)))
+
+
+def flexibility(factor: solvers.Factor, P: sp.csr_matrix, keep_Z: bool, block: int = 256):
+    """W = P A⁻¹ Pᵀ by block solves (and Z = A⁻¹ Pᵀ if ``keep_Z``)."""
+    n_c = P.shape[0]
+    W = np.empty((n_c, n_c))
+    Z = np.empty((P.shape[1], n_c)) if keep_Z else None
+    PT = P.T.tocsc()
+    for j in range(0, n_c, block):
+        cols = factor.solve(PT[:, j:j + block].toarray())
+        W[:, j:j + block] = P @ cols
+        if keep_Z:
+            Z[:, j:j + block] = cols
+    return 0.5 * (W + W.T), Z
+
+
+def make_stepper(model: Model, h: float, backend: str | None = None, max_Z_bytes: float = 2e9) -> Stepper:
+    """Factorise S_ff = (M + h K_vis + h² K_ela)_ff and, with contact, the flexibility W (one-off costs)."""
+    t0 = time.perf_counter()
+    S = (model.M + h * model.C + (h * h) * model.K).tocsr()
+    free = np.setdiff1d(np.arange(model.n_dof), model.constraints.dofs)
+    factor = solvers.factorize(S[free][:, free], backend)
+    t1 = time.perf_counter()
+    P = W = Z = None
+    if model.contact is not None:
+        P = _normal_selection(model, free)
+        W, Z = flexibility(factor, P, keep_Z=len(free) * P.shape[0] * 8 <= max_Z_bytes)
+    t2 = time.perf_counter()
+    c = model.constraints.dofs
+    return Stepper(model, h, factor, free, S[free][:, c].tocsr(), S[c].tocsr(), P, Z, W,
+                   {"factorisation_s": t1 - t0, "flexibility_s": t2 - t1})
+
+
+def initial_state(model: Model) -> State:
+    n = model.n_dof
+    state = State(0.0, np.zeros(n), np.zeros(n))
+    if model.ground is not None:
+        z0 = model.ground.height_m
+        state.ground_z = float(model.normal_heights(state.u).min()) if z0 is None else float(z0)
+        state.contact_f = np.zeros(len(model.contact.nodes))
+    state.reactions = np.zeros(len(model.constraints.dofs))
+    return state
+
+
+def energies(model: Model, s: State) -> tuple[float, float, float]:
+    """(kinetic, strain, contact) energy in J; kinetic includes the ground block."""
+    kinetic = 0.5 * s.v @ (model.M @ s.v)
+    if model.ground is not None:
+        kinetic += 0.5 * model.ground.mass_kg * s.ground_w ** 2
+    strain = 0.5 * s.u @ (model.K @ s.u)
+    contact = 0.0
+    if model.contact is not None:
+        d = penetration(model.normal_heights(s.u), s.ground_z)
+        contact = 0.5 * float(np.sum(model.contact.k_N_per_m * d * d))
+    return float(kinetic), float(strain), contact
+
+
+def step(st: Stepper, s: State, active: np.ndarray | None = None) -> tuple[State, np.ndarray | None]:
+    """One backward-Euler step from ``s``; returns the new state and the contact active set."""
+    m, h, free, c = st.model, st.h, st.free, st.model.constraints.dofs
+    t1 = s.t + h
+    u_star = s.u + h * s.v
+    a = np.empty(m.n_dof)
+    a[c] = m.constraints.acceleration(s.u, s.v, t1, h)
+    r = m.f_ext - m.K @ u_star - m.C @ s.v
+    rhs = r[free] - st.S_fc @ a[c] if len(c) else r[free]
+    a0 = st.factor.solve(rhs)
+    f = None
+    z_g, w_g = s.ground_z, s.ground_w
+    if m.contact is not None:
+        g = m.ground
+        x0 = m.nodes[m.contact.nodes] @ g.normal + st.P @ (u_star[free] + h * h * a0)
+        z_star = z_g + h * w_g
+        cvec = z_star + h * h * g.force_N / g.mass_kg - x0
+        H = (h * h) * (st.W + 1.0 / g.mass_kg)
+        f, active, _ = solve_penalty(cvec, m.contact.k_N_per_m, H, active)
+        a[free] = a0 + (st.Z @ f if st.Z is not None else st.factor.solve(st.P.T @ f))
+        a_g = (g.force_N - f.sum()) / g.mass_kg
+        w_g = w_g + h * a_g
+        z_g = z_star + h * h * a_g
+    else:
+        a[free] = a0
+    v = s.v + h * a
+    u = u_star + h * h * a
+    reactions = (st.S_c @ a - r[c]) if len(c) else np.zeros(0)
+    return State(t1, u, v, z_g, w_g, f, reactions), active
+
+
+def simulate(model: Model, dt: float, t_end: float, record_every: int = 1, progress: bool = True,
+             backend: str | None = None, stepper: Stepper | None = None) -> tuple[State, History, dict]:
+    """Integrate from rest to ``t_end`` with step ``dt``; returns (final state, history, timings).
+
+    Raises :class:`SimulationDiverged` on NaN or when the mechanical energy exceeds the initial
+    energy plus the external work (impossible for this dissipative scheme unless something broke).
+    """
+    if dt <= 0 or t_end <= 0:
+        raise ValueError(f"dt and t_end must be positive (got dt={dt}, t_end={t_end})")
+    t_start = time.perf_counter()
+    st = stepper or make_stepper(model, dt, backend)
+    n_steps = int(round(t_end / dt))
+    s = initial_state(model)
+    hist = History()
+    work = 0.0
+    e0 = sum(energies(model, s))
+    active = None
+    last_print = time.perf_counter()
+
+    def record(s: State):
+        kin, strain, con = energies(model, s)
+        f = s.contact_f if s.contact_f is not None else np.zeros(0)
+        heights = model.normal_heights(s.u) if model.contact is not None else np.zeros(0)
+        d = penetration(heights, s.ground_z) if model.contact is not None else np.zeros(0)
+        normal = model.ground.normal if model.ground is not None else np.array([0.0, 0.0, 1.0])
+        reaction_n = float(s.reaction_forces(model.constraints, len(model.nodes)).sum(axis=0) @ normal)
+        err = float(np.abs(s.u[model.constraints.dofs] - model.constraints.targets(s.t)[0]).max()) \
+            if len(model.constraints.dofs) else 0.0
+        hist.rows.append((s.t, model.ground.force_N if model.ground else 0.0, float(f.sum()), reaction_n, kin,
+                          strain, con, work, float(d.max()) if len(d) else 0.0, int((f > 0).sum()), s.ground_z, err))
+        return kin + strain + con
+
+    record(s)
+    t_steps = time.perf_counter()
+    for k in range(1, n_steps + 1):
+        new, active = step(st, s, active)
+        du = new.u - s.u
+        work += float(model.f_ext @ du)
+        if model.ground is not None:
+            work += model.ground.force_N * (new.ground_z - s.ground_z)
+        if len(model.constraints.dofs):
+            work += float(new.reactions @ du[model.constraints.dofs])
+        s = new
+        if not (np.isfinite(s.u).all() and np.isfinite(s.v).all()):
+            raise SimulationDiverged(f"NaN or infinite displacement at t = {s.t:.6g} s (step {k}); "
+                                     "reduce dt or check the model")
+        if k % record_every == 0 or k == n_steps:
+            energy = record(s)
+            if energy > e0 + work + 1e-9 * max(1.0, abs(work)) + 1e-12:
+                raise SimulationDiverged(f"energy grows at t = {s.t:.6g} s (step {k}): {energy:.6g} J > initial "
+                                         f"{e0:.6g} J + external work {work:.6g} J")
+        if progress and time.perf_counter() - last_print > 2.0:
+            last_print = time.perf_counter()
+            print(f"  t = {s.t * 1e3:7.2f} ms  ({k}/{n_steps} steps)", file=sys.stderr, flush=True)
+    timings = dict(st.setup_s, steps_s=time.perf_counter() - t_steps, total_s=time.perf_counter() - t_start,
+                   n_steps=n_steps, solver=st.factor.name)
+    return s, hist, timings
+
+
+def static_equilibrium(model: Model, backend: str | None = None) -> State:
+    """The state where K_ela u = F_tendon + F_pen + A L and the ground is in force balance (Σ F_pen = F_g).
+
+    Unknowns: the free displacements, the contact forces and the ground height; the constrained DOFs
+    take their prescribed values at t = 0. Contact is solved on the condensed flexibility G = P K_ff⁻¹ Pᵀ
+    with an active-set iteration on [f_A, z_g].
+    """
+    n, c = model.n_dof, model.constraints.dofs
+    free = np.setdiff1d(np.arange(n), c)
+    K = model.K.tocsr()
+    factor = solvers.factorize(K[free][:, free], backend)
+    u = np.zeros(n)
+    u[c] = model.constraints.targets(0.0)[0]
+    rhs = model.f_ext[free] - (K[free][:, c] @ u[c] if len(c) else 0.0)
+    u0 = factor.solve(rhs)
+    state = State(0.0, u, np.zeros(n))
+    if model.contact is None:
+        u[free] = u0
+    else:
+        P = _normal_selection(model, free)
+        G, Z = flexibility(factor, P, keep_Z=True)
+        k, F = model.contact.k_N_per_m, model.ground.force_N
+        x0 = model.nodes[model.contact.nodes] @ model.ground.normal + P @ u0
+        active = x0 <= x0.min() + 1e-3
+        for _ in range(200):
+            idx = np.flatnonzero(active)
+            na = len(idx)
+            A = np.zeros((na + 1, na + 1))
+            A[:na, :na] = G[np.ix_(idx, idx)]
+            A[np.arange(na), np.arange(na)] += 1.0 / k[idx]
+            A[:na, na] = -1.0
+            A[na, :na] = 1.0
+            sol = np.linalg.solve(A, np.append(-x0[idx], F))
+            f = np.zeros(len(k))
+            f[idx], z_g = sol[:na], sol[na]
+            new = (z_g - x0 - G @ f) > 0
+            if np.array_equal(new, active):
+                break
+            active = new
+        else:
+            raise RuntimeError("static contact active set did not settle in 200 iterations")
+        u[free] = u0 + Z @ f
+        state.ground_z, state.contact_f = float(z_g), f
+    state.reactions = (K[c] @ u - model.f_ext[c]) if len(c) else np.zeros(0)
+    return state
