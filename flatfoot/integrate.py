@@ -227,9 +227,11 @@ def step(st: Stepper, s: State, active: np.ndarray | None = None) -> tuple[State
 
 
 def simulate(model: Model, dt: float, t_end: float, record_every: int = 1, progress: bool = True,
-             backend: str | None = None, stepper: Stepper | None = None) -> tuple[State, History, dict]:
-    """Integrate from rest to ``t_end`` with step ``dt``; returns (final state, history, timings).
+             backend: str | None = None, stepper: Stepper | None = None,
+             initial: State | None = None) -> tuple[State, History, dict]:
+    """Integrate from ``initial`` (default: rest, ground touching) to ``t_end`` with step ``dt``.
 
+    Returns (final state, history, timings).
     Raises :class:`SimulationDiverged` on NaN or when the mechanical energy exceeds the initial
     energy plus the external work (impossible for this dissipative scheme unless something broke).
     """
@@ -238,7 +240,7 @@ def simulate(model: Model, dt: float, t_end: float, record_every: int = 1, progr
     t_start = time.perf_counter()
     st = stepper or make_stepper(model, dt, backend)
     n_steps = int(round(t_end / dt))
-    s = initial_state(model)
+    s = initial if initial is not None else initial_state(model)
     hist = History()
     work = 0.0
     e0 = sum(energies(model, s))
@@ -253,7 +255,7 @@ def simulate(model: Model, dt: float, t_end: float, record_every: int = 1, progr
         normal = model.ground.normal if model.ground is not None else np.array([0.0, 0.0, 1.0])
         reaction_n = float(s.reaction_forces(model.constraints, len(model.nodes)).sum(axis=0) @ normal)
         err = float(np.abs(s.u[model.constraints.dofs] - model.constraints.targets(s.t)[0]).max()) \
-            if len(model.constraints.dofs) else 0.0
+            if len(model.constraints.dofs) else 0.0  # max |Aᵀu − u_c|
         hist.rows.append((s.t, model.ground.force_N if model.ground else 0.0, float(f.sum()), reaction_n, kin,
                           strain, con, work, float(d.max()) if len(d) else 0.0, int((f > 0).sum()), s.ground_z, err))
         return kin + strain + con
