@@ -15,6 +15,7 @@ VENV    := .venv
 PY      := $(abspath $(VENV))/bin/python
 PIP     := $(PY) -m pip --isolated --disable-pip-version-check
 ENV     := $(VENV)/.installed
+KERNEL  := $(VENV)/share/jupyter/kernels/flatfoot/kernel.json
 
 PATIENT ?= data/patients/bodyparts3d_right_foot
 PROFILE ?= paper
@@ -24,7 +25,6 @@ export FLATFOOT_DATA := $(DATA)
 export VTK_DEFAULT_OPENGL_WINDOW := vtkEGLRenderWindow
 export PYVISTA_OFF_SCREEN := true
 export PYVISTA_JUPYTER_BACKEND := static
-export MPLBACKEND := agg
 
 PATIENT_NAME := $(notdir $(abspath $(PATIENT)))
 RUN      := build/executed/$(PROFILE)/$(PATIENT_NAME)
@@ -45,14 +45,16 @@ help:
 	@echo "make clean                                                   remove build outputs (keeps .venv)"
 
 # --- environment: a local virtual environment from the lock, the package, the 'flatfoot' kernel ---------
-env: $(ENV)
+env: $(ENV) $(KERNEL)
 $(ENV): environment.lock pyproject.toml
 	@$(PYTHON) -c 'import sys; sys.exit(0 if sys.version_info[:2] == (3, 11) else "flatfoot needs Python 3.11 (set PYTHON=python3.11)")'
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PIP) install --quiet --require-hashes --no-deps -r environment.lock
 	$(PIP) install --quiet --no-deps --no-build-isolation -e .
-	$(PY) -m flatfoot.cli install-kernel
 	@touch $@
+
+$(KERNEL): flatfoot/cli.py | $(ENV)
+	$(PY) -m flatfoot.cli install-kernel
 
 lock: $(ENV)
 	$(VENV)/bin/uv pip compile requirements.in --generate-hashes --python-version 3.11 \
@@ -72,7 +74,7 @@ data-check: | $(ENV)
 
 # --- notebooks → executed notebooks (papermill, kernel 'flatfoot') ----------------------------------------
 execute: $(EXECUTED)
-$(RUN)/%.ipynb: notebooks/%.ipynb $(SOURCES) params/$(PROFILE).yaml $(STAMP) | $(ENV)
+$(RUN)/%.ipynb: notebooks/%.ipynb $(SOURCES) params/$(PROFILE).yaml $(STAMP) $(KERNEL) | $(ENV)
 	@mkdir -p $(@D)
 	@echo "── executing $< (patient $(PATIENT_NAME), profile $(PROFILE))"
 	$(PY) -m papermill $< $(@D)/.$(@F).part.ipynb -k flatfoot --cwd notebooks --log-level WARNING --no-progress-bar \
@@ -92,7 +94,7 @@ book/_build/html/index.html: $(EXECUTED) $(wildcard book/*.md book/*.yml) | $(EN
 	@echo "book: $(abspath $@)"
 
 # --- tests and benchmarks ----------------------------------------------------------------------------------
-test: $(ENV)
+test: $(ENV) $(KERNEL)
 	$(PY) -m pytest -q
 
 bench: $(ENV)

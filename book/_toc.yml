@@ -2,3 +2,4 @@ format: jb-book
 root: intro
 chapters:
   - file: executed/00_patient
+  - file: executed/04_fe_formulation

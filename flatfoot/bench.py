@@ -1,39 +1,153 @@
-"""``make bench``: time the pipeline's steps and print one table (timing targets live here, not in tests)."""
+"""``make bench``: time the pipeline's steps and print one table (timing targets live here, never in tests).
+
+FE rows use the foot-like reference mesh (the phantom filled by TetGen, bone tagged inside the phantom
+bones) at the paper's size (~66k tets) and at about 10× that, each run in its own process so that its
+peak memory is its own. The standing problem: top 3 mm of the leg fixed (CSM, ω = 1000 s⁻¹), nodes
+within 3 mm of the sole as contact candidates (paper penalty, SI), ground pushed by 608 N.
+"""
 
 from __future__ import annotations
 
+import json
 import resource
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
+
+import numpy as np
 
 from . import inventory, paths
 from .patient import load_patient
 from .phantom import write_phantom
 
+#: (edge of the remeshed skin mm, TetGen max volume mm³) for the two FE benchmark sizes
+SIZES = {"paper": (5.0, 35.0), "10x": (2.4, 3.3)}
+
+
+def _peak_rss_gb() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024**2
+
+
+def fe_case(size: str, steps: int | None = None, skfem: bool = True) -> dict:
+    """All FE timings for one mesh size; ``steps`` limits the time steps (extrapolated to 0.1 s)."""
+    from . import assembly, constraints, contact, integrate, materials, solvers
+    from .reference_meshes import foot_like_mesh
+    from .verification import skfem_stiffness
+
+    out: dict = {"size": size}
+    t0 = time.perf_counter()
+    mesh = foot_like_mesh(*SIZES[size])
+    out.update(mesh_s=time.perf_counter() - t0, nodes=len(mesh.nodes), tets=len(mesh.tets))
+    mats = materials.load_materials()
+    t0 = time.perf_counter()
+    P = assembly.assemble_partial(mesh.nodes, mesh.tets, mesh.material, mesh.names)
+    K = P.K_ela(mats)
+    out["assembly_first_s"] = time.perf_counter() - t0
+    warm = []
+    for _ in range(3):
+        t0 = time.perf_counter()
+        P = assembly.assemble_partial(mesh.nodes, mesh.tets, mesh.material, mesh.names)
+        K = P.K_ela(mats)
+        warm.append(time.perf_counter() - t0)
+    out["assembly_s"] = min(warm)
+    t0 = time.perf_counter()
+    K, C, M = P.K_ela(mats), P.K_vis(mats), P.M(mats)
+    out["reassembly_s"] = (time.perf_counter() - t0) / 3
+    if skfem:
+        t0 = time.perf_counter()
+        K_ref = skfem_stiffness(mesh, mats)
+        out["skfem_assembly_s"] = time.perf_counter() - t0
+        out["K_vs_skfem_rel_diff"] = float(abs(K - K_ref).max() / abs(K_ref).max())
+        del K_ref
+    z = mesh.nodes[:, 2]
+    top, cand = np.flatnonzero(z > z.max() - 0.003), np.flatnonzero(z < z.min() + 0.003)
+    model = integrate.Model(mesh.nodes, K, C, M, constraints.fixed_nodes(top), None, contact.paper_penalty(cand),
+                            contact.Ground(608.0, 1.0))
+    out.update(free_dof=model.n_dof - 3 * len(top), candidates=len(cand))
+    dt, t_end = 1e-4, 0.1
+    stepper = integrate.make_stepper(model, dt)
+    out.update(factorisation_s=stepper.setup_s["factorisation_s"], flexibility_s=stepper.setup_s["flexibility_s"])
+    b = np.random.default_rng(0).normal(size=len(stepper.free))
+    stepper.factor.solve(b)
+    t0 = time.perf_counter()
+    for _ in range(5):
+        stepper.factor.solve(b)
+    out["solve_step_s"] = (time.perf_counter() - t0) / 5
+    n_full = int(round(t_end / dt))
+    n_run = n_full if steps is None else min(steps, n_full)
+    final, hist, timings = integrate.simulate(model, dt, n_run * dt, record_every=10, progress=False,
+                                              stepper=stepper)
+    out["steps_run"] = n_run
+    out["steps_s"] = timings["steps_s"]
+    scale = n_full / n_run
+    out["total_0.1s_s"] = out["factorisation_s"] + out["flexibility_s"] + timings["steps_s"] * scale
+    out["floor_0.1s_s"] = out["factorisation_s"] + timings["step_solves_s"] * scale
+    out["ratio_to_floor"] = out["total_0.1s_s"] / out["floor_0.1s_s"]
+    out["contact_force_N"] = float(final.contact_f.sum())
+    out["solver"] = solvers.report(stepper.factor)
+    out["peak_rss_GB"] = _peak_rss_gb()
+    return out
+
+
+def _fe_subprocess(size: str, steps: int | None, skfem: bool) -> dict:
+    code = (f"import json, flatfoot.bench as b; print('@@' + json.dumps(b.fe_case({size!r}, {steps!r}, {skfem!r})))")
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    for line in run.stdout.splitlines():
+        if line.startswith("@@"):
+            return json.loads(line[2:])
+    raise RuntimeError(f"benchmark '{size}' failed:\n{run.stderr[-3000:]}")
+
 
 def _timed(label: str, fn, rows: list, target: str = ""):
     t0 = time.perf_counter()
     out = fn()
-    rows.append((label, time.perf_counter() - t0, target))
+    rows.append((label, f"{time.perf_counter() - t0:.3f}", target))
     return out
 
 
-def main(profile: str = "paper") -> int:
-    rows: list[tuple[str, float, str]] = []
+def main(profile: str = "paper", sizes: tuple[str, ...] = ("paper", "10x")) -> int:
+    rows: list[tuple[str, str, str]] = []
     with tempfile.TemporaryDirectory() as tmp:
-        folder = _timed("phantom: generate patient folder", lambda: write_phantom(Path(tmp) / "phantom"), rows,
-                        "≤ 10 s")
-        ph = _timed("phantom: load + validate", lambda: load_patient(folder), rows)
-        _timed("phantom: surface table (gaps, clearance)", lambda: inventory.surface_table(ph), rows)
-    foot = _timed("default foot: load + validate (30 files)",
+        folder = _timed("phantom: generate patient folder (s)", lambda: write_phantom(Path(tmp) / "phantom"), rows)
+        ph = _timed("phantom: load + validate (s)", lambda: load_patient(folder), rows)
+        _timed("phantom: surface table (s)", lambda: inventory.surface_table(ph), rows)
+    foot = _timed("default foot: load + validate, 30 files (s)",
                   lambda: load_patient(paths.DATA / "patients" / "bodyparts3d_right_foot"), rows)
-    _timed("default foot: surface table (gaps, clearance)", lambda: inventory.surface_table(foot), rows)
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024**2
+    _timed("default foot: surface table (s)", lambda: inventory.surface_table(foot), rows)
+    for size in sizes:
+        print(f"… FE benchmark, {size} mesh", file=sys.stderr, flush=True)
+        r = _fe_subprocess(size, None if size == "paper" else 20, True)
+        p = f"FE {size}"
+        rows += [
+            (f"{p}: mesh nodes / tets / free DOF / contact candidates",
+             f"{r['nodes']} / {r['tets']} / {r['free_dof']} / {r['candidates']}", ""),
+            (f"{p}: TetGen foot-like mesh (s)", f"{r['mesh_s']:.2f}", ""),
+            (f"{p}: assembly from scratch, first call in process (s)", f"{r['assembly_first_s']:.3f}", ""),
+            (f"{p}: assembly from scratch, warm best of 3 (s)", f"{r['assembly_s']:.3f}",
+             "≤ 0.3" if size == "paper" else ""),
+            (f"{p}: scikit-fem assembly, same mesh (s)", f"{r['skfem_assembly_s']:.2f}",
+             f"ours ×{r['skfem_assembly_s'] / r['assembly_s']:.0f} faster (≥ 10)"),
+            (f"{p}: K vs scikit-fem, max rel. difference", f"{r['K_vs_skfem_rel_diff']:.1e}", ""),
+            (f"{p}: re-assembly K_ela, K_vis, M from partial matrices (s)", f"{r['reassembly_s']:.4f}", ""),
+            (f"{p}: factorisation of S_ff (s)", f"{r['factorisation_s']:.3f}", ""),
+            (f"{p}: contact flexibility W, {r['candidates']} columns (s)", f"{r['flexibility_s']:.2f}", ""),
+            (f"{p}: one solve (s)", f"{r['solve_step_s']:.4f}", ""),
+            (f"{p}: 0.1 s at dt = 1e-4 s, total (s)" + ("" if r["steps_run"] == 1000 else
+                                                        f" [{r['steps_run']} steps run, scaled]"),
+             f"{r['total_0.1s_s']:.1f}", ""),
+            (f"{p}: floor = factorisation + the steps' solves (s)", f"{r['floor_0.1s_s']:.1f}",
+             f"total/floor = {r['ratio_to_floor']:.2f} (≤ 1.5)"),
+            (f"{p}: contact force at the end (N, push 608)", f"{r['contact_force_N']:.1f}", ""),
+            (f"{p}: peak RSS (GB)", f"{r['peak_rss_GB']:.2f}", "≤ 12" if size == "10x" else ""),
+            (f"{p}: {r['solver']}", "", ""),
+        ]
+    rows.append(("this process: peak RSS (GB)", f"{_peak_rss_gb():.2f}", ""))
     width = max(len(r[0]) for r in rows)
-    print(f"flatfoot benchmark (profile {profile})")
-    print(f"{'step':<{width}}  {'time_s':>8}  target")
-    for label, seconds, target in rows:
-        print(f"{label:<{width}}  {seconds:8.3f}  {target}")
-    print(f"{'peak RSS (GB)':<{width}}  {peak:8.3f}")
+    vwidth = max(len(r[1]) for r in rows)
+    print(f"flatfoot benchmark (profile {profile}; {time.strftime('%Y-%m-%d %H:%M')})")
+    print(f"{'step':<{width}}  {'value':>{vwidth}}  target / note")
+    for label, value, target in rows:
+        print(f"{label:<{width}}  {value:>{vwidth}}  {target}")
     return 0

@@ -42,7 +42,7 @@ def _install_kernel(args) -> int:
         "display_name": "flatfoot",
         "language": "python",
         "env": {"VTK_DEFAULT_OPENGL_WINDOW": "vtkEGLRenderWindow", "PYVISTA_OFF_SCREEN": "true",
-                "PYVISTA_JUPYTER_BACKEND": "static", "MPLBACKEND": "agg"},
+                "PYVISTA_JUPYTER_BACKEND": "static"},
         "metadata": {"debugger": False},
     }
     path = prefix / "share" / "jupyter" / "kernels" / "flatfoot" / "kernel.json"

@@ -124,7 +124,7 @@ class Stepper:
     S_fc: sp.csr_matrix  #: free rows, constrained columns of S
     S_c: sp.csr_matrix  #: constrained rows of S (for the reactions)
     P: sp.csr_matrix | None  #: (n_cand, n_free) normal-DOF selection
-    Z: np.ndarray | None  #: S_ff⁻¹ Pᵀ, kept when it fits in memory
+    Zt: np.ndarray | None  #: (S_ff⁻¹ Pᵀ)ᵀ, one row per candidate, kept when it fits in memory
     W: np.ndarray | None  #: P S_ff⁻¹ Pᵀ
     setup_s: dict
 
@@ -141,17 +141,17 @@ def _normal_selection(model: Model, free: np.ndarray) -> sp.csr_matrix:
 
 
 def flexibility(factor: solvers.Factor, P: sp.csr_matrix, keep_Z: bool, block: int = 256):
-    """W = P A⁻¹ Pᵀ by block solves (and Z = A⁻¹ Pᵀ if ``keep_Z``)."""
+    """W = P A⁻¹ Pᵀ by block solves, and Zᵀ = (A⁻¹ Pᵀ)ᵀ row by row if ``keep_Z``."""
     n_c = P.shape[0]
     W = np.empty((n_c, n_c))
-    Z = np.empty((P.shape[1], n_c)) if keep_Z else None
+    Zt = np.empty((n_c, P.shape[1])) if keep_Z else None
     PT = P.T.tocsc()
     for j in range(0, n_c, block):
         cols = factor.solve(PT[:, j:j + block].toarray())
         W[:, j:j + block] = P @ cols
         if keep_Z:
-            Z[:, j:j + block] = cols
-    return 0.5 * (W + W.T), Z
+            Zt[j:j + block] = cols.T
+    return 0.5 * (W + W.T), Zt
 
 
 def make_stepper(model: Model, h: float, backend: str | None = None, max_Z_bytes: float = 2e9) -> Stepper:
@@ -161,14 +161,14 @@ def make_stepper(model: Model, h: float, backend: str | None = None, max_Z_bytes
     free = np.setdiff1d(np.arange(model.n_dof), model.constraints.dofs)
     factor = solvers.factorize(S[free][:, free], backend)
     t1 = time.perf_counter()
-    P = W = Z = None
+    P = W = Zt = None
     if model.contact is not None:
         P = _normal_selection(model, free)
-        W, Z = flexibility(factor, P, keep_Z=len(free) * P.shape[0] * 8 <= max_Z_bytes)
+        W, Zt = flexibility(factor, P, keep_Z=len(free) * P.shape[0] * 8 <= max_Z_bytes)
     t2 = time.perf_counter()
     c = model.constraints.dofs
-    return Stepper(model, h, factor, free, S[free][:, c].tocsr(), S[c].tocsr(), P, Z, W,
-                   {"factorisation_s": t1 - t0, "flexibility_s": t2 - t1})
+    return Stepper(model, h, factor, free, S[free][:, c].tocsr(), S[c].tocsr(), P, Zt, W,
+                   {"factorisation_s": t1 - t0, "flexibility_s": t2 - t1, "flexibility_solve_s": factor.solve_s})
 
 
 def initial_state(model: Model) -> State:
@@ -214,7 +214,11 @@ def step(st: Stepper, s: State, active: np.ndarray | None = None) -> tuple[State
         cvec = z_star + h * h * g.force_N / g.mass_kg - x0
         H = (h * h) * (st.W + 1.0 / g.mass_kg)
         f, active, _ = solve_penalty(cvec, m.contact.k_N_per_m, H, active)
-        a[free] = a0 + (st.Z @ f if st.Z is not None else st.factor.solve(st.P.T @ f))
+        if st.Zt is None:
+            a[free] = a0 + st.factor.solve(st.P.T @ f)
+        else:  # Z f: read only the active rows when few are active, else one BLAS pass without a copy
+            on = np.flatnonzero(f)
+            a[free] = a0 + (f[on] @ st.Zt[on] if 4 * len(on) < len(f) else f @ st.Zt)
         a_g = (g.force_N - f.sum()) / g.mass_kg
         w_g = w_g + h * a_g
         z_g = z_star + h * h * a_g
@@ -282,8 +286,9 @@ def simulate(model: Model, dt: float, t_end: float, record_every: int = 1, progr
         if progress and time.perf_counter() - last_print > 2.0:
             last_print = time.perf_counter()
             print(f"  t = {s.t * 1e3:7.2f} ms  ({k}/{n_steps} steps)", file=sys.stderr, flush=True)
+    solves_before = st.setup_s.get("flexibility_solve_s", 0.0)
     timings = dict(st.setup_s, steps_s=time.perf_counter() - t_steps, total_s=time.perf_counter() - t_start,
-                   n_steps=n_steps, solver=st.factor.name)
+                   step_solves_s=st.factor.solve_s - solves_before, n_steps=n_steps, solver=st.factor.name)
     return s, hist, timings
 
 
@@ -307,7 +312,7 @@ def static_equilibrium(model: Model, backend: str | None = None) -> State:
         u[free] = u0
     else:
         P = _normal_selection(model, free)
-        G, Z = flexibility(factor, P, keep_Z=True)
+        G, Zt = flexibility(factor, P, keep_Z=True)
         k, F = model.contact.k_N_per_m, model.ground.force_N
         x0 = model.nodes[model.contact.nodes] @ model.ground.normal + P @ u0
         active = x0 <= x0.min() + 1e-3
@@ -328,7 +333,7 @@ def static_equilibrium(model: Model, backend: str | None = None) -> State:
             active = new
         else:
             raise RuntimeError("static contact active set did not settle in 200 iterations")
-        u[free] = u0 + Z @ f
+        u[free] = u0 + f @ Zt
         state.ground_z, state.contact_f = float(z_g), f
     state.reactions = (K[c] @ u - model.f_ext[c]) if len(c) else np.zeros(0)
     return state

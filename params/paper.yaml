@@ -1,3 +1,7 @@
 # Paper-size run: the model of Wang et al. (EMBC 2014) at its published resolution.
 profile: paper
 neighbour_margin_mm: 10.0   # bones farther apart than this are not reported as neighbours
+# 04_fe_formulation: foot-like timing mesh (phantom skin remeshed to this edge, TetGen max volume) ~66k tets
+fe_mesh_edge_mm: 5.0
+fe_mesh_max_volume_mm3: 35.0
+cantilever_levels: [1, 2, 4, 8]

@@ -21,6 +21,8 @@ NOTEBOOKS = sorted(p.stem for p in (paths.ROOT / "notebooks").glob("[0-9][0-9]_*
 #: The summary.json keys each chapter must write (named in the issues; keep them stable).
 SUMMARY_KEYS = {
     "00_patient": {"n_bones", "n_surfaces", "all_inputs_watertight", "foot_length_mm", "body_mass_kg"},
+    "04_fe_formulation": {"K_vs_skfem_rel_diff", "patch_test_max_error", "bar_rel_error", "csm_decay_max_deviation",
+                          "block_force_balance_error_pct", "assembly_s", "factorisation_s", "solve_step_s", "solver"},
 }
 
 
@@ -49,6 +51,10 @@ def test_notebooks_run_on_ci_profile(patient, patient_id):
         assert SUMMARY_KEYS[nb] <= set(got), f"{nb}: missing {SUMMARY_KEYS[nb] - set(got)}"
         executed = paths.ROOT / "build" / "executed" / "ci" / Path(patient).name / f"{nb}.ipynb"
         assert json.loads(executed.read_text())["metadata"]["kernelspec"]["name"] == "flatfoot"
+    fe = summary(patient_id, "04_fe_formulation")
+    assert fe["K_vs_skfem_rel_diff"] < 1e-12 and fe["patch_test_max_error"] < 1e-15 and fe["bar_rel_error"] < 1e-10
+    assert fe["csm_decay_max_deviation"] < 2e-3 and fe["block_force_balance_error_pct"] < 0.5
+    assert fe["solver"].startswith(("pardiso", "cholmod", "superlu"))
     s = summary(patient_id, "00_patient")
     assert s["n_bones"] == 28 and s["n_surfaces"] == 29
     if patient_id == "phantom":
