@@ -86,12 +86,15 @@ $(RUN)/%.ipynb: notebooks/%.ipynb $(SOURCES) params/$(PROFILE).yaml $(STAMP) $(K
 $(foreach pair,$(join $(wordlist 2,999,$(EXECUTED)),$(addprefix :,$(EXECUTED))),$(eval $(pair)))
 
 # --- the book (Jupyter Book 1.x, execution off, MathJax served locally) ------------------------------------
-book: book/_build/html/index.html
-book/_build/html/index.html: $(EXECUTED) $(wildcard book/*.md book/*.yml) | $(ENV)
+BOOK := book/_build/html/.built-$(PROFILE)-$(PATIENT_NAME)
+book: $(BOOK)
+$(BOOK): $(EXECUTED) $(wildcard book/*.md book/*.yml) | $(ENV)
 	@rm -rf book/executed && mkdir -p book/executed && cp $(EXECUTED) book/executed/
+	@rm -f book/_build/html/.built-*
 	$(VENV)/bin/jupyter-book build book --keep-going --quiet
 	$(PY) -m flatfoot.cli check-html book/_build/html
-	@echo "book: $(abspath $@)"
+	@touch $@
+	@echo "book: $(abspath book/_build/html/index.html) (patient $(PATIENT_NAME), profile $(PROFILE))"
 
 # --- tests and benchmarks ----------------------------------------------------------------------------------
 test: $(ENV) $(KERNEL)
