@@ -57,7 +57,7 @@ $(KERNEL): flatfoot/cli.py | $(ENV)
 	$(PY) -m flatfoot.cli install-kernel
 
 lock: $(ENV)
-	$(VENV)/bin/uv pip compile requirements.in --generate-hashes --python-version 3.11 \
+	$(VENV)/bin/uv pip compile --quiet requirements.in --generate-hashes --python-version 3.11 \
 	  --python-platform x86_64-manylinux_2_35 --no-header -o environment.lock
 
 # --- patients ---------------------------------------------------------------------------------------------

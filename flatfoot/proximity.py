@@ -16,15 +16,23 @@ def polydata(mesh: trimesh.Trimesh) -> pv.PolyData:
 def signed_gap(points: np.ndarray, mesh: trimesh.Trimesh | pv.PolyData) -> np.ndarray:
     """Distance from each point to ``mesh`` (mm): positive outside, negative inside.
 
-    VTK's implicit poly-data distance decides the side from the surface's outward (pseudo-)normals,
-    so an open but consistently oriented surface, such as a skin cut at the hip, works too.
+    The distance is VTK's implicit poly-data distance. VTK reads the side from the normal at the
+    closest point, which can be wrong where that point is on an edge or a vertex; so for a closed
+    trimesh every point VTK calls inside is re-checked by ray casting (trimesh ``contains``). An open
+    but consistently oriented surface (a skin cut at the hip) keeps VTK's side.
     """
     points = np.asarray(points, dtype=float)
     if len(points) == 0:
         return np.empty(0)
     surface = mesh if isinstance(mesh, pv.PolyData) else polydata(mesh)
     probe = pv.PolyData(points).compute_implicit_distance(surface)
-    return np.asarray(probe["implicit_distance"], dtype=float)
+    d = np.asarray(probe["implicit_distance"], dtype=float)
+    if isinstance(mesh, trimesh.Trimesh) and mesh.is_watertight:
+        inside = np.flatnonzero(d < 0)
+        if len(inside):
+            wrong = ~mesh.contains(points[inside])
+            d[inside[wrong]] *= -1.0
+    return d
 
 
 def _near(points: np.ndarray, bounds: np.ndarray, margin: float) -> np.ndarray:

@@ -1,15 +1,72 @@
-"""Grouping of bones into the model's bone segments, read from ``data/segments.csv``."""
+"""Bone segments: the grouping of bones into the model's rigid-ish units, read from ``data/segments.csv``.
+
+The default table fuses each toe's phalanges into one segment (the paper's 17 foot segments: 7 tarsals,
+5 metatarsals, 5 toes, plus the distal tibia and fibula). A segment of several bones is their solid
+union; where two of them do not touch (a joint space in the segmentation), a connector — the convex
+hull of the two facing joint surfaces — bridges the gap so the segment is one closed surface.
+"""
 
 from __future__ import annotations
 
 import csv
 from pathlib import Path
 
-from . import paths
+import numpy as np
+import trimesh
+
+from . import booleans, paths, proximity
+from .repair import SurfaceError
 
 
 def segment_table(path: Path | None = None) -> dict[str, tuple[str, str]]:
     """Bone name → (segment, group), e.g. ``distal_phalanx_1 → ("toe_1", "toe")``."""
-    path = path or paths.DATA / "segments.csv"
+    path = Path(path or paths.DATA / "segments.csv")
     with open(path, newline="") as fh:
         return {r["bone"]: (r["segment"], r["group"]) for r in csv.DictReader(fh)}
+
+
+def separate_phalanges(table: dict[str, tuple[str, str]]) -> dict[str, tuple[str, str]]:
+    """The same grouping with every bone its own segment (the 'keep phalanges separate' option)."""
+    return {bone: (bone, group) for bone, (_, group) in table.items()}
+
+
+def joint_connector(a: trimesh.Trimesh, b: trimesh.Trimesh, reach_mm: float) -> trimesh.Trimesh | None:
+    """Convex hull of the parts of ``a`` and ``b`` within ``reach_mm`` of each other, or None if none are."""
+    pa = a.vertices[proximity.signed_gap(a.vertices, b) < reach_mm]
+    pb = b.vertices[proximity.signed_gap(b.vertices, a) < reach_mm]
+    if len(pa) < 3 or len(pb) < 3:
+        return None
+    return booleans.hull(np.vstack([pa, pb]))
+
+
+def fuse(name: str, meshes: list[trimesh.Trimesh], reach_mm: float = 1.5, max_gap_mm: float = 5.0) -> trimesh.Trimesh:
+    """One closed surface for a segment made of several bones (given proximal to distal)."""
+    if len(meshes) == 1:
+        return meshes[0]
+    fused = booleans.union(meshes)
+    if fused.body_count > 1:  # some neighbours do not touch: bridge their joint spaces
+        parts = list(meshes)
+        for a, b in zip(meshes[:-1], meshes[1:]):
+            gap = proximity.min_gap(a, b, margin=max_gap_mm)
+            if not np.isfinite(gap):
+                raise SurfaceError(f"segment '{name}': two of its bones are more than {max_gap_mm} mm apart; they "
+                                   "cannot be fused (keep them separate in the segment table)")
+            connector = joint_connector(a, b, max(gap, 0.0) + reach_mm)
+            if connector is not None:
+                parts.append(connector)
+        fused = booleans.union(parts)
+    if fused.body_count != 1 or not fused.is_watertight:
+        raise SurfaceError(f"segment '{name}': the union of its bones is not one closed surface "
+                           f"({fused.body_count} pieces)")
+    return fused
+
+
+def build_segments(bones: dict[str, trimesh.Trimesh], table: dict[str, tuple[str, str]]) -> dict[str, trimesh.Trimesh]:
+    """Segment name → closed surface, in the order of the bones; bones missing from the table are an error."""
+    missing = [b for b in bones if b not in table]
+    if missing:
+        raise SurfaceError(f"segment table: no segment for bone '{missing[0]}'")
+    members: dict[str, list[str]] = {}
+    for bone in bones:
+        members.setdefault(table[bone][0], []).append(bone)
+    return {seg: fuse(seg, [bones[b] for b in names]) for seg, names in members.items()}

@@ -1,0 +1,191 @@
+"""Joint gaps between bone segments and soft-tissue clearance under the skin.
+
+Segmented bones without cartilage touch or overlap. :func:`resolve_gaps` opens every such contact
+into at least ``min_gap_mm`` by moving only the vertices near the contact, inward along their
+normals, each bone taking half of the missing distance; the displacement field is smoothed over the
+surface so the bones stay smooth, and the step repeats until the gap holds. :func:`ensure_clearance`
+pushes the skin outward, locally, wherever a bone comes closer to it than ``clearance_mm``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+import trimesh
+
+from . import proximity
+
+
+def _smoother(mesh: trimesh.Trimesh) -> sp.csr_matrix:
+    """One step of umbrella smoothing, x ← ½ (x + mean of neighbours), as a sparse operator."""
+    e = mesh.edges_unique
+    n = len(mesh.vertices)
+    A = sp.coo_matrix((np.ones(2 * len(e)), (np.r_[e[:, 0], e[:, 1]], np.r_[e[:, 1], e[:, 0]])), shape=(n, n)).tocsr()
+    deg = np.asarray(A.sum(axis=1)).ravel()
+    return (0.5 * sp.identity(n) + 0.5 * sp.diags(1.0 / np.maximum(deg, 1)) @ A).tocsr()
+
+
+def _smooth_field(S: sp.csr_matrix, d: np.ndarray, passes: int) -> np.ndarray:
+    """Spread a non-negative scalar field over the surface without lowering its peaks."""
+    out = d.copy()
+    for _ in range(passes):
+        out = np.maximum(d, S @ out)
+    return out
+
+
+def _near_pairs(meshes: dict[str, trimesh.Trimesh], margin: float) -> list[tuple[str, str]]:
+    names = list(meshes)
+    pairs = []
+    for i, a in enumerate(names):
+        lo_a, hi_a = meshes[a].bounds
+        for b in names[i + 1:]:
+            lo_b, hi_b = meshes[b].bounds
+            if np.all(lo_a - margin <= hi_b) and np.all(lo_b - margin <= hi_a):
+                pairs.append((a, b))
+    return pairs
+
+
+@dataclass
+class GapReport:
+    iterations: int
+    min_gap_before_mm: float
+    min_gap_after_mm: float
+    moved_vertices: dict[str, int]
+    max_move_mm: dict[str, float]
+
+
+def pair_gaps(meshes: dict[str, trimesh.Trimesh], margin: float = 3.0) -> dict[tuple[str, str], float]:
+    """Signed gap (mm) of every pair of surfaces closer than ``margin``."""
+    out = {}
+    for a, b in _near_pairs(meshes, margin):
+        g = proximity.min_gap(meshes[a], meshes[b], margin)
+        if np.isfinite(g):
+            out[(a, b)] = g
+    return out
+
+
+def _spread(S: sp.csr_matrix, moves: np.ndarray, fixed: np.ndarray, passes: int) -> np.ndarray:
+    """Extend a vector field given on ``fixed`` vertices smoothly (and decaying) to their neighbours."""
+    out = moves.copy()
+    for _ in range(passes):
+        out = np.where(fixed[:, None], moves, S @ out)
+    return out
+
+
+def _gap_moves(current: dict[str, trimesh.Trimesh], pairs, target: float, margin: float, volume: dict,
+               full: bool) -> tuple[dict[str, np.ndarray], float]:
+    """Per bone, the move of every vertex that is closer than ``target`` to a neighbour: away from the
+    neighbour's closest point, by its share of the shortfall (the whole shortfall if ``full``)."""
+    moves = {n: np.zeros((len(m.vertices), 3)) for n, m in current.items()}
+    worst = 0.0
+    for a, b in pairs:
+        for p, q in ((a, b), (b, a)):
+            verts = current[p].vertices
+            lo, hi = current[q].bounds
+            near = np.flatnonzero(np.all((verts >= lo - margin) & (verts <= hi + margin), axis=1))
+            if not len(near):
+                continue
+            d = proximity.signed_gap(verts[near], current[q])
+            bad = d < target
+            if not bad.any():
+                continue
+            idx, dist = near[bad], d[bad]
+            closest, _, _ = trimesh.proximity.closest_point(current[q], verts[idx])
+            away = (verts[idx] - closest) * np.sign(dist)[:, None]
+            away /= np.maximum(np.linalg.norm(away, axis=1, keepdims=True), 1e-12)
+            share = 1.0 if full else volume[p] / (volume[p] + volume[q])
+            amount = share * (target - dist)
+            worst = max(worst, float((target - dist).max()))
+            step = away * amount[:, None]
+            longer = np.linalg.norm(step, axis=1) > np.linalg.norm(moves[p][idx], axis=1)
+            moves[p][idx[longer]] = step[longer]
+    return moves, worst
+
+
+def resolve_gaps(meshes: dict[str, trimesh.Trimesh], min_gap_mm: float = 1.0, max_iter: int = 25,
+                 smooth_passes: int = 3, tol_mm: float = 0.02, relax: float = 1.5, final_passes: int = 0,
+                 verbose: bool = False) -> tuple[dict[str, trimesh.Trimesh], GapReport]:
+    """Open every contact or overlap between the closed ``meshes`` into a gap of at least ``min_gap_mm``.
+
+    Smooth phase: every iteration, each vertex of bone p that is closer than the gap to bone q moves
+    away from q — along the gradient of q's distance field, i.e. straight away from its closest point
+    on q — by its share of the shortfall (×``relax``); the two bones of a pair split it in proportion
+    to their volumes, so a small bone wedged between large ones is not eaten away. The moves are
+    extended smoothly to the neighbouring vertices; vertices away from contacts never move. The best
+    iterate is kept. Optional final phase (``final_passes``): the vertices still short move by the
+    whole remaining shortfall, without spreading.
+
+    Known limit: on the BodyParts3D foot the smooth phase stalls at a smallest gap of about 0.6 mm
+    for a 1 mm target (sharp joint margins chase each other); the report gives the gap reached.
+    """
+    target = min_gap_mm + tol_mm
+    margin = target + 2.0
+    current = {n: m.copy() for n, m in meshes.items()}
+    smoothers = {n: _smoother(m) for n, m in meshes.items()}
+    before = min(pair_gaps(current, margin).values(), default=np.inf)
+    pairs = _near_pairs(current, margin)
+    volume = {n: abs(m.volume) for n, m in meshes.items()}
+
+    def apply(current, moves, scale, passes):
+        new = {}
+        for n, m in current.items():
+            fixed = np.linalg.norm(moves[n], axis=1) > 0
+            if not fixed.any():
+                new[n] = m
+                continue
+            delta = _spread(smoothers[n], scale * moves[n], fixed, passes) if passes else scale * moves[n]
+            new[n] = trimesh.Trimesh(m.vertices + delta, m.faces, process=False)
+        return new
+
+    best = (np.inf, current, 0)
+    it = 0
+    for it in range(1, max_iter + 1):
+        moves, worst = _gap_moves(current, pairs, target, margin, volume, full=False)
+        if verbose:
+            print(f"  gap iteration {it}: largest shortfall {worst:.3f} mm", flush=True)
+        if worst < best[0]:
+            best = (worst, current, it)
+        if worst <= tol_mm:
+            break
+        current = apply(current, moves, relax, smooth_passes)
+    worst, current, it = best
+    for k in range(final_passes):
+        if worst <= tol_mm:
+            break
+        moves, worst = _gap_moves(current, pairs, target, margin, volume, full=True)
+        if verbose:
+            print(f"  gap final pass {k + 1}: largest shortfall {worst:.3f} mm", flush=True)
+        current = apply(current, moves, 1.0, 0)
+    after = min(pair_gaps(current, margin).values(), default=np.inf)
+    shift = {n: np.linalg.norm(current[n].vertices - meshes[n].vertices, axis=1) for n in meshes}
+    return current, GapReport(it, before, after, {n: int((s > 1e-9).sum()) for n, s in shift.items()},
+                              {n: float(s.max()) for n, s in shift.items()})
+
+
+def ensure_clearance(skin: trimesh.Trimesh, bones: dict[str, trimesh.Trimesh], clearance_mm: float = 1.0,
+                     max_iter: int = 30, smooth_passes: int = 4, tol_mm: float = 0.02) -> tuple[trimesh.Trimesh, dict]:
+    """Push the skin outward locally until every bone lies at least ``clearance_mm`` inside it."""
+    target = clearance_mm + tol_mm
+    skin = skin.copy()
+    S = _smoother(skin)
+    start = min(proximity.skin_clearance(bones, skin).values())
+    moved = np.zeros(len(skin.vertices), dtype=bool)
+    for _ in range(max_iter):
+        deficit = np.zeros(len(skin.vertices))
+        for mesh in bones.values():
+            lo, hi = mesh.bounds
+            near = np.all((skin.vertices >= lo - target - 2) & (skin.vertices <= hi + target + 2), axis=1)
+            if near.any():
+                d = proximity.signed_gap(skin.vertices[near], mesh)  # skin vertex outside the bone: positive
+                idx = np.flatnonzero(near)
+                deficit[idx] = np.maximum(deficit[idx], target - d)
+        clear = min(proximity.skin_clearance(bones, skin).values())
+        if clear >= clearance_mm and deficit.max() <= tol_mm:
+            break
+        step = _smooth_field(S, np.maximum(deficit, 0.0), smooth_passes)
+        moved |= step > 0
+        skin = trimesh.Trimesh(skin.vertices + step[:, None] * skin.vertex_normals, skin.faces, process=False)
+    end = min(proximity.skin_clearance(bones, skin).values())
+    return skin, {"min_clearance_before_mm": start, "min_clearance_after_mm": end, "moved_skin_vertices": int(moved.sum())}

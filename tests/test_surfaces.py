@@ -1,0 +1,76 @@
+"""Surface repair, segment fusion and joint gaps (issue: surface meshes ready for meshing) — partial."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import trimesh
+
+from flatfoot import gaps, proximity, segments
+from flatfoot.repair import SurfaceError, repair_surface
+
+
+def test_repair_drops_the_stray_sliver_of_distal_phalanx_5(default_patient):
+    mesh, rep = repair_surface(default_patient.bones["distal_phalanx_5"], "distal_phalanx_5.stl")
+    assert rep.dropped_components == 1 and rep.dropped_faces == 14
+    assert mesh.is_watertight and mesh.body_count == 1 and mesh.volume == pytest.approx(143.13, abs=0.05)
+
+
+def test_repair_fixes_winding_duplicates_and_small_holes():
+    sphere = trimesh.creation.icosphere(subdivisions=3, radius=5.0)
+    inverted = trimesh.Trimesh(sphere.vertices, sphere.faces[:, ::-1], process=False)
+    fixed, rep = repair_surface(inverted, "inverted.stl")
+    assert rep.flipped and fixed.volume == pytest.approx(sphere.volume, rel=1e-9)
+    holed = trimesh.Trimesh(sphere.vertices, np.vstack([sphere.faces[1:], sphere.faces[:1], sphere.faces[:1]]),
+                            process=False)
+    holed.update_faces(np.r_[np.ones(len(holed.faces) - 2, bool), True, False])
+    keep = np.ones(len(holed.faces), dtype=bool)
+    keep[-1] = False  # remove one triangle: a 3-edge hole
+    holed.update_faces(keep)
+    fixed, rep = repair_surface(holed, "holed.stl")
+    assert fixed.is_watertight and rep.holes_filled == 3 and rep.duplicate_faces == 0
+
+
+def test_repair_refuses_a_surface_with_a_large_opening():
+    sphere = trimesh.creation.icosphere(subdivisions=3, radius=5.0)
+    top = sphere.triangles_center[:, 2] > 3.0
+    open_mesh = trimesh.Trimesh(sphere.vertices, sphere.faces[~top], process=False)
+    with pytest.raises(SurfaceError, match=r"^cup\.stl: not closed: \d+ open-boundary edges"):
+        repair_surface(open_mesh, "cup.stl", max_hole_edges=5)
+
+
+def test_default_foot_gives_the_papers_17_segments_plus_shank(default_patient):
+    bones = {n: repair_surface(m, n)[0] for n, m in default_patient.bones.items()}
+    segs = segments.build_segments(bones, segments.segment_table())
+    foot = [s for s in segs if s not in ("tibia", "fibula")]
+    assert len(foot) == 17 and len(segs) == 19
+    assert all(m.is_watertight and m.body_count == 1 for m in segs.values())
+    # a fused toe holds at least the volume of its largest phalanx and at most the sum
+    toe1 = segs["toe_1"].volume
+    assert bones["proximal_phalanx_1"].volume < toe1 <= bones["proximal_phalanx_1"].volume + bones["distal_phalanx_1"].volume
+
+
+def test_phantom_toes_are_bridged_across_their_joint_spaces(phantom):
+    segs = segments.build_segments(phantom.bones, segments.segment_table())
+    for k in range(1, 6):
+        toe = segs[f"toe_{k}"]
+        assert toe.is_watertight and toe.body_count == 1
+    separate = segments.build_segments(phantom.bones, segments.separate_phalanges(segments.segment_table()))
+    assert len(separate) == 28
+
+
+def test_gap_resolution_opens_an_overlap_and_splits_it_by_volume():
+    big = trimesh.creation.icosphere(subdivisions=4, radius=6.0)
+    small = trimesh.creation.icosphere(subdivisions=4, radius=3.0)
+    small.apply_translation([8.0, 0, 0])  # centres 8 mm apart: 1 mm overlap
+    assert proximity.min_gap(big, small) == pytest.approx(-1.0, abs=0.02)
+    out, rep = gaps.resolve_gaps({"big": big, "small": small}, min_gap_mm=1.0)
+    gap = proximity.min_gap(out["big"], out["small"])
+    assert gap >= 0.97 and rep.min_gap_after_mm == pytest.approx(gap)
+    # 2 mm to remove, split by volume: the big sphere (8× the volume) gives most of it
+    assert rep.max_move_mm["big"] > 5 * rep.max_move_mm["small"]
+    assert rep.max_move_mm["big"] >= 2.0 * 8 / 9
+    # far from the contact nothing moved
+    far = big.vertices[:, 0] < 0
+    assert np.abs(out["big"].vertices[far] - big.vertices[far]).max() == 0.0
+    assert out["big"].is_watertight and out["small"].is_watertight
