@@ -74,3 +74,40 @@ def test_gap_resolution_opens_an_overlap_and_splits_it_by_volume():
     far = big.vertices[:, 0] < 0
     assert np.abs(out["big"].vertices[far] - big.vertices[far]).max() == 0.0
     assert out["big"].is_watertight and out["small"].is_watertight
+
+
+@pytest.mark.parametrize("which", ["default", "phantom"])
+def test_shank_cut_caps_conform_and_do_not_overlap(which, request):
+    from flatfoot import frame, shank
+
+    p = request.getfixturevalue("default_patient" if which == "default" else "phantom")
+    axes = frame.foot_axes(p.bones)
+    skin = repair_surface(p.skin, "skin", closed=False)[0]
+    h = shank.default_cut_height_mm(axes, p.bones, skin)
+    cut = shank.cut_shank(p.bones["tibia"], p.bones["fibula"], skin, axes, h)
+    level = cut.plane_point @ cut.plane_normal
+    env = cut.skin
+    assert env.is_watertight and env.volume > 0
+    assert cut.tibia.is_watertight and cut.fibula.is_watertight
+    for m in (env, cut.tibia, cut.fibula):
+        assert (m.vertices @ cut.plane_normal).max() == pytest.approx(level, abs=1e-6)
+    on_plane = np.abs(env.vertices @ cut.plane_normal - level)[env.faces].max(axis=1) < 1e-6
+    # the envelope's flat top is the skin's cross-section, tiled once: the annulus plus the two bone caps
+    top_area = env.area_faces[on_plane].sum()
+    bone_caps = sum(m.area_faces[np.abs(m.vertices @ cut.plane_normal - level)[m.faces].max(axis=1) < 1e-6].sum()
+                    for m in (cut.tibia, cut.fibula))
+    section = trimesh.intersections.mesh_plane(skin, cut.plane_normal, cut.plane_point)
+    assert len(section) > 0 and bone_caps < top_area
+    # every bone cap vertex is also an envelope vertex (shared nodes at the fixed boundary)
+    for name, mesh in (("tibia", cut.tibia), ("fibula", cut.fibula)):
+        caps = mesh.vertices[cut.cap_nodes[name]]
+        d = np.min(np.linalg.norm(env.vertices[None, :, :] - caps[:, None, :], axis=2), axis=1)
+        assert d.max() < 1e-9
+
+
+def test_shank_cut_refuses_a_skin_that_is_too_short(phantom):
+    from flatfoot import frame, shank
+
+    axes = frame.foot_axes(phantom.bones)
+    with pytest.raises(SurfaceError, match="does not cross the cut plane|does not reach the cut height"):
+        shank.cut_shank(phantom.bones["tibia"], phantom.bones["fibula"], phantom.skin, axes, 400.0)
