@@ -74,33 +74,40 @@ def _spread(S: sp.csr_matrix, moves: np.ndarray, fixed: np.ndarray, passes: int)
     return out
 
 
-def _gap_moves(current: dict[str, trimesh.Trimesh], pairs, target: float, margin: float, volume: dict,
-               full: bool) -> tuple[dict[str, np.ndarray], float]:
-    """Per bone, the move of every vertex that is closer than ``target`` to a neighbour: away from the
-    neighbour's closest point, by its share of the shortfall (the whole shortfall if ``full``)."""
-    moves = {n: np.zeros((len(m.vertices), 3)) for n, m in current.items()}
-    worst = 0.0
+def _directed(pairs, volume: dict, full: bool) -> list[tuple[str, str, float]]:
+    """(p, q, share): both directions of every pair, p's share of the shortfall by volume (or all of it)."""
+    out = []
     for a, b in pairs:
         for p, q in ((a, b), (b, a)):
-            verts = current[p].vertices
-            lo, hi = current[q].bounds
-            near = np.flatnonzero(np.all((verts >= lo - margin) & (verts <= hi + margin), axis=1))
-            if not len(near):
-                continue
-            d = proximity.signed_gap(verts[near], current[q])
-            bad = d < target
-            if not bad.any():
-                continue
-            idx, dist = near[bad], d[bad]
-            closest, _, _ = trimesh.proximity.closest_point(current[q], verts[idx])
-            away = (verts[idx] - closest) * np.sign(dist)[:, None]
-            away /= np.maximum(np.linalg.norm(away, axis=1, keepdims=True), 1e-12)
-            share = 1.0 if full else volume[p] / (volume[p] + volume[q])
-            amount = share * (target - dist)
-            worst = max(worst, float((target - dist).max()))
-            step = away * amount[:, None]
-            longer = np.linalg.norm(step, axis=1) > np.linalg.norm(moves[p][idx], axis=1)
-            moves[p][idx[longer]] = step[longer]
+            out.append((p, q, 1.0 if full else volume[p] / (volume[p] + volume[q])))
+    return out
+
+
+def _gap_moves(current: dict[str, trimesh.Trimesh], directed, target: float,
+               margin: float) -> tuple[dict[str, np.ndarray], float]:
+    """Per surface p, the move of every vertex closer than ``target`` to surface q: away from q's
+    closest point, by p's share of the shortfall, for each (p, q, share) in ``directed``."""
+    moves = {n: np.zeros((len(m.vertices), 3)) for n, m in current.items()}
+    worst = 0.0
+    for p, q, share in directed:
+        verts = current[p].vertices
+        lo, hi = current[q].bounds
+        near = np.flatnonzero(np.all((verts >= lo - margin) & (verts <= hi + margin), axis=1))
+        if not len(near):
+            continue
+        d = proximity.signed_gap(verts[near], current[q])
+        bad = d < target
+        if not bad.any():
+            continue
+        idx, dist = near[bad], d[bad]
+        closest, _, _ = trimesh.proximity.closest_point(current[q], verts[idx])
+        away = (verts[idx] - closest) * np.sign(dist)[:, None]
+        away /= np.maximum(np.linalg.norm(away, axis=1, keepdims=True), 1e-12)
+        amount = share * (target - dist)
+        worst = max(worst, float((target - dist).max()))
+        step = away * amount[:, None]
+        longer = np.linalg.norm(step, axis=1) > np.linalg.norm(moves[p][idx], axis=1)
+        moves[p][idx[longer]] = step[longer]
     return moves, worst
 
 
@@ -142,7 +149,7 @@ def resolve_gaps(meshes: dict[str, trimesh.Trimesh], min_gap_mm: float = 1.0, ma
     best = (np.inf, current, 0)
     it = 0
     for it in range(1, max_iter + 1):
-        moves, worst = _gap_moves(current, pairs, target, margin, volume, full=False)
+        moves, worst = _gap_moves(current, _directed(pairs, volume, False), target, margin)
         if verbose:
             print(f"  gap iteration {it}: largest shortfall {worst:.3f} mm", flush=True)
         if worst < best[0]:
@@ -154,7 +161,7 @@ def resolve_gaps(meshes: dict[str, trimesh.Trimesh], min_gap_mm: float = 1.0, ma
     for k in range(final_passes):
         if worst <= tol_mm:
             break
-        moves, worst = _gap_moves(current, pairs, target, margin, volume, full=True)
+        moves, worst = _gap_moves(current, _directed(pairs, volume, True), target, margin)
         if verbose:
             print(f"  gap final pass {k + 1}: largest shortfall {worst:.3f} mm", flush=True)
         current = apply(current, moves, 1.0, 0)
@@ -165,27 +172,44 @@ def resolve_gaps(meshes: dict[str, trimesh.Trimesh], min_gap_mm: float = 1.0, ma
 
 
 def ensure_clearance(skin: trimesh.Trimesh, bones: dict[str, trimesh.Trimesh], clearance_mm: float = 1.0,
-                     max_iter: int = 30, smooth_passes: int = 4, tol_mm: float = 0.02) -> tuple[trimesh.Trimesh, dict]:
-    """Push the skin outward locally until every bone lies at least ``clearance_mm`` inside it."""
+                     max_iter: int = 15, smooth_passes: int = 3, tol_mm: float = 0.02,
+                     relax: float = 1.2) -> tuple[trimesh.Trimesh, dict]:
+    """Push the skin outward, locally, until every bone lies at least ``clearance_mm`` inside it.
+
+    Only the skin moves (the bones are the measured anatomy): each skin vertex closer than the
+    clearance to a bone moves away from the bone's closest point by the shortfall, extended smoothly
+    to its neighbours, as in :func:`resolve_gaps`.
+    """
     target = clearance_mm + tol_mm
-    skin = skin.copy()
+    margin = target + 2.0
+    surfaces = dict(bones, __skin__=skin.copy())
     S = _smoother(skin)
     start = min(proximity.skin_clearance(bones, skin).values())
-    moved = np.zeros(len(skin.vertices), dtype=bool)
+    directed = [("__skin__", b, 1.0) for b in bones]
     for _ in range(max_iter):
-        deficit = np.zeros(len(skin.vertices))
+        moves, worst = _gap_moves(surfaces, directed, target, margin)
+        m = moves["__skin__"]
+        # bone vertices too close to the skin (the skin's triangles can be larger than a toe tip):
+        # push the vertices of the closest skin triangle outward along its normal
+        cur = surfaces["__skin__"]
         for mesh in bones.values():
-            lo, hi = mesh.bounds
-            near = np.all((skin.vertices >= lo - target - 2) & (skin.vertices <= hi + target + 2), axis=1)
-            if near.any():
-                d = proximity.signed_gap(skin.vertices[near], mesh)  # skin vertex outside the bone: positive
-                idx = np.flatnonzero(near)
-                deficit[idx] = np.maximum(deficit[idx], target - d)
-        clear = min(proximity.skin_clearance(bones, skin).values())
-        if clear >= clearance_mm and deficit.max() <= tol_mm:
+            depth = -proximity.signed_gap(mesh.vertices, cur)  # tissue thickness over each bone vertex
+            bad = depth < target
+            if not bad.any():
+                continue
+            worst = max(worst, float((target - depth[bad]).max()))
+            _, _, tri = trimesh.proximity.closest_point(cur, mesh.vertices[bad])
+            push = cur.face_normals[tri] * (target - depth[bad])[:, None]
+            for k in range(3):
+                v = cur.faces[tri, k]
+                longer = np.linalg.norm(push, axis=1) > np.linalg.norm(m[v], axis=1)
+                m[v[longer]] = push[longer]
+        if worst <= tol_mm:
             break
-        step = _smooth_field(S, np.maximum(deficit, 0.0), smooth_passes)
-        moved |= step > 0
-        skin = trimesh.Trimesh(skin.vertices + step[:, None] * skin.vertex_normals, skin.faces, process=False)
-    end = min(proximity.skin_clearance(bones, skin).values())
-    return skin, {"min_clearance_before_mm": start, "min_clearance_after_mm": end, "moved_skin_vertices": int(moved.sum())}
+        fixed = np.linalg.norm(m, axis=1) > 0
+        delta = _spread(S, relax * m, fixed, smooth_passes)
+        surfaces["__skin__"] = trimesh.Trimesh(surfaces["__skin__"].vertices + delta, skin.faces, process=False)
+    out = surfaces["__skin__"]
+    end = min(proximity.skin_clearance(bones, out).values())
+    moved = int((np.linalg.norm(out.vertices - skin.vertices, axis=1) > 1e-9).sum())
+    return out, {"min_clearance_before_mm": start, "min_clearance_after_mm": end, "moved_skin_vertices": moved}

@@ -111,3 +111,17 @@ def test_shank_cut_refuses_a_skin_that_is_too_short(phantom):
     axes = frame.foot_axes(phantom.bones)
     with pytest.raises(SurfaceError, match="does not cross the cut plane|does not reach the cut height"):
         shank.cut_shank(phantom.bones["tibia"], phantom.bones["fibula"], phantom.skin, axes, 400.0)
+
+
+def test_prepare_surfaces_on_the_phantom(phantom):
+    """End to end on the phantom: what already holds (the issue's remaining checks are listed in its note)."""
+    from flatfoot import surfaces
+
+    r = surfaces.prepare_surfaces(phantom, surfaces.SurfaceParams(surface_node_budget=3000), verbose=False)
+    s = r.summary
+    assert s["n_bone_segments"] == 17 and s["all_watertight"]
+    assert s["min_bone_gap_mm"] >= 1.0 and s["min_skin_clearance_mm"] >= 1.0
+    assert s["max_hausdorff_mm"] <= 1.0
+    assert abs(s["surface_nodes_after"] / 3000 - 1) < 0.10
+    assert r.skin.is_watertight and r.cut.tibia.is_watertight
+    assert set(r.table.index) == set(r.bones) | {"skin"}

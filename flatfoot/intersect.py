@@ -1,0 +1,43 @@
+"""Exact triangle–triangle intersection checks between surfaces (not sampled), via pymeshlab/VCG."""
+
+from __future__ import annotations
+
+import numpy as np
+import pymeshlab
+import trimesh
+
+
+def intersecting_faces(a: trimesh.Trimesh, b: trimesh.Trimesh | None = None) -> int:
+    """Number of faces that intersect another face: within ``a`` alone, or between/within ``a`` and ``b``.
+
+    The two surfaces are merged into one mesh (vertices shared only where they coincide exactly) and
+    VCG's per-face triangle–triangle intersection test selects every face crossing another one; faces
+    that merely share an edge or a vertex do not count.
+    """
+    mesh = a if b is None else trimesh.util.concatenate([a, b])
+    mesh = trimesh.Trimesh(mesh.vertices, mesh.faces, process=False)
+    mesh.merge_vertices(digits_vertex=9)
+    ms = pymeshlab.MeshSet()
+    ms.add_mesh(pymeshlab.Mesh(np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces, dtype=np.int32)))
+    ms.compute_selection_by_self_intersections_per_face()
+    return int(ms.current_mesh().selected_face_number())
+
+
+def boxes_overlap(a: trimesh.Trimesh, b: trimesh.Trimesh, margin: float = 0.0) -> bool:
+    lo_a, hi_a = a.bounds
+    lo_b, hi_b = b.bounds
+    return bool(np.all(lo_a - margin <= hi_b) and np.all(lo_b - margin <= hi_a))
+
+
+def intersection_count(surfaces: dict[str, trimesh.Trimesh]) -> dict[tuple[str, str], int]:
+    """Intersecting faces for every pair of surfaces whose bounding boxes overlap, and within each surface."""
+    names = list(surfaces)
+    own = {n: intersecting_faces(m) for n, m in surfaces.items()}
+    out = {(n, n): k for n, k in own.items() if k}
+    for i, a in enumerate(names):
+        for b in names[i + 1:]:
+            if boxes_overlap(surfaces[a], surfaces[b]):
+                k = intersecting_faces(surfaces[a], surfaces[b]) - own[a] - own[b]
+                if k > 0:
+                    out[(a, b)] = k
+    return out

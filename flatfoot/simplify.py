@@ -1,0 +1,54 @@
+"""Surface simplification toward a node budget (paper §II.A: MeshLab), with pymeshlab's quadric edge collapse."""
+
+from __future__ import annotations
+
+import numpy as np
+import pymeshlab
+import trimesh
+
+
+def _meshset(mesh: trimesh.Trimesh) -> pymeshlab.MeshSet:
+    ms = pymeshlab.MeshSet()
+    ms.add_mesh(pymeshlab.Mesh(np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces, dtype=np.int32)))
+    return ms
+
+
+def decimate(mesh: trimesh.Trimesh, target_vertices: int) -> trimesh.Trimesh:
+    """Quadric edge collapse to about ``target_vertices``, keeping topology and boundaries, no new holes."""
+    if target_vertices >= len(mesh.vertices):
+        return mesh.copy()
+    closed = mesh.is_watertight
+    target_faces = int(2 * target_vertices - 4) if closed else int(2 * target_vertices)
+    ms = _meshset(mesh)
+    ms.meshing_remove_null_faces()  # zero-area faces can open holes during decimation (PyMeshLab #331)
+    ms.meshing_decimation_quadric_edge_collapse(targetfacenum=target_faces, preservetopology=True,
+                                                preserveboundary=True, preservenormal=True, optimalplacement=True,
+                                                planarquadric=True, qualitythr=0.4, autoclean=True)
+    m = ms.current_mesh()
+    out = trimesh.Trimesh(m.vertex_matrix(), m.face_matrix(), process=False)
+    out.remove_unreferenced_vertices()
+    return out
+
+
+def hausdorff_mm(a: trimesh.Trimesh, b: trimesh.Trimesh) -> float:
+    """Symmetric Hausdorff distance between two surfaces (mm), sampled on vertices, edges and faces."""
+    ms = pymeshlab.MeshSet()
+    for m in (a, b):
+        ms.add_mesh(pymeshlab.Mesh(np.asarray(m.vertices, dtype=np.float64), np.asarray(m.faces, dtype=np.int32)))
+    one = ms.get_hausdorff_distance(sampledmesh=0, targetmesh=1, samplevert=True, sampleedge=True, sampleface=True,
+                                    samplenum=max(len(a.faces), len(b.faces)) * 4)
+    two = ms.get_hausdorff_distance(sampledmesh=1, targetmesh=0, samplevert=True, sampleedge=True, sampleface=True,
+                                    samplenum=max(len(a.faces), len(b.faces)) * 4)
+    return float(max(one["max"], two["max"]))
+
+
+def node_budget(meshes: dict[str, trimesh.Trimesh], total_vertices: int, min_vertices: int = 60,
+                weights: dict[str, float] | None = None) -> dict[str, int]:
+    """Split a total surface-node budget over the surfaces in proportion to weighted area (≥ ``min_vertices``).
+
+    ``weights`` lowers the node density of smooth surfaces (the skin) in favour of the curved bones.
+    """
+    weights = weights or {}
+    area = {n: m.area * weights.get(n, 1.0) for n, m in meshes.items()}
+    total_area = sum(area.values())
+    return {n: max(min_vertices, int(round(total_vertices * a / total_area))) for n, a in area.items()}

@@ -1,0 +1,150 @@
+"""Paper §II.A: from a patient's raw surfaces to clean, non-intersecting, simplified closed surfaces.
+
+Order (each step one module): repair every surface (:mod:`repair`) → group bones into segments
+(:mod:`segments`) → open joint gaps (:mod:`gaps`) → guarantee soft tissue under the skin → trim the
+shank a little above the cut → simplify toward the node budget (:mod:`simplify`) → restore gaps and
+clearance on the simplified surfaces → cut the shank on one plane with conforming caps (:mod:`shank`)
+→ checks and a report per surface.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+import trimesh
+
+from . import booleans, frame, gaps, intersect, proximity, segments, shank, simplify
+from .patient import Patient
+from .repair import SurfaceError, repair_surface
+
+
+@dataclass
+class SurfaceParams:
+    min_gap_mm: float = 1.0  #: joint space left between neighbouring bone segments
+    min_skin_clearance_mm: float = 1.0  #: least soft tissue between any bone and the skin
+    surface_node_budget: int = 9000  #: total surface nodes after simplification (profile parameter)
+    keep_phalanges_separate: bool = False
+    trim_margin_mm: float = 15.0  #: shank kept above the cut until the final cut
+    skin_node_weight: float = 0.4  #: skin node density relative to the bones' (it is smoother)
+
+
+@dataclass
+class PreparedSurfaces:
+    bones: dict[str, trimesh.Trimesh]  #: segment name → closed surface (tibia, fibula capped)
+    skin: trimesh.Trimesh  #: closed soft-tissue envelope including the shank-cut cap
+    cut: shank.ShankCut
+    axes: frame.FootAxes
+    table: pd.DataFrame
+    summary: dict
+    gap_resolved: dict[str, trimesh.Trimesh] = field(repr=False, default_factory=dict)
+
+
+def _log(msg: str, t0: float, verbose: bool) -> None:
+    if verbose:
+        print(f"  [{time.perf_counter() - t0:6.1f} s] {msg}", file=sys.stderr, flush=True)
+
+
+def prepare_surfaces(patient: Patient, params: SurfaceParams | None = None, verbose: bool = True) -> PreparedSurfaces:
+    params = params or SurfaceParams()
+    t0 = time.perf_counter()
+    if patient.skin is None:
+        raise SurfaceError(f"{patient.toml_path}: no skin given; generating a soft-tissue envelope is not "
+                           "implemented yet (issue 3, item 6)")
+    repaired, reports = {}, {}
+    for name, mesh in patient.bones.items():
+        repaired[name], reports[name] = repair_surface(mesh, patient.bone_files[name])
+    skin, reports["skin"] = repair_surface(patient.skin, patient.skin_file, closed=False)
+    _log("repaired", t0, verbose)
+    table_seg = segments.segment_table()
+    if params.keep_phalanges_separate:
+        table_seg = segments.separate_phalanges(table_seg)
+    segs = segments.build_segments(repaired, table_seg)
+    raw_nodes = {n: len(m.vertices) for n, m in segs.items()}
+    raw_volume = {n: abs(m.volume) for n, m in segs.items()}
+    _log(f"{len(segs)} segments", t0, verbose)
+    axes = frame.foot_axes(repaired)
+    height = patient.shank_cut_height_mm or shank.default_cut_height_mm(axes, repaired, skin)
+    sole = shank.sole_height(axes, skin, {})
+    top = float(axes.origin @ axes.up + sole + height + params.trim_margin_mm)
+    for name in ("tibia", "fibula"):
+        segs[name] = booleans.keep_below(segs[name], axes.up, top)
+    trimmed_skin = trimesh.intersections.slice_mesh_plane(skin, -axes.up, axes.origin + (top - axes.origin @ axes.up)
+                                                          * axes.up, cap=False)
+    trimmed_skin.merge_vertices()
+    before_nodes = sum(len(m.vertices) for m in segs.values()) + len(trimmed_skin.vertices)
+    gapped, gap_rep = gaps.resolve_gaps(segs, params.min_gap_mm)
+    _log(f"joint gaps: {gap_rep.min_gap_before_mm:.2f} → {gap_rep.min_gap_after_mm:.2f} mm", t0, verbose)
+    cleared, clear_rep = gaps.ensure_clearance(trimmed_skin, gapped, params.min_skin_clearance_mm)
+    _log(f"skin clearance: {clear_rep['min_clearance_before_mm']:.2f} → {clear_rep['min_clearance_after_mm']:.2f} mm",
+         t0, verbose)
+    all_surf = dict(gapped, skin=cleared)
+    budget = simplify.node_budget(all_surf, params.surface_node_budget, weights={"skin": params.skin_node_weight})
+    simple = {n: simplify.decimate(m, budget[n]) for n, m in all_surf.items()}
+    _log(f"simplified to {sum(len(m.vertices) for m in simple.values())} nodes", t0, verbose)
+    bones_s = {n: m for n, m in simple.items() if n != "skin"}
+    bones_s, gap_rep2 = gaps.resolve_gaps(bones_s, params.min_gap_mm)
+    skin_s, clear_rep2 = gaps.ensure_clearance(simple["skin"], bones_s, params.min_skin_clearance_mm)
+    _log(f"after simplification: gap {gap_rep2.min_gap_after_mm:.2f} mm, clearance "
+         f"{clear_rep2['min_clearance_after_mm']:.2f} mm", t0, verbose)
+    cut = shank.cut_shank(bones_s["tibia"], bones_s["fibula"], skin_s, axes, height)
+    bones_s["tibia"], bones_s["fibula"] = cut.tibia, cut.fibula
+    _log(f"shank cut {height:.1f} mm above the sole", t0, verbose)
+    hausdorff = {n: simplify.hausdorff_mm(all_surf[n], simple[n]) for n in all_surf}
+    neighbours = proximity.nearest_neighbours(bones_s, margin=5.0)
+    shank_names = ("tibia", "fibula")
+    # the cut tibia and fibula end on the skin's cap plane: clearance is a foot-bone property
+    clearance = proximity.skin_clearance({n: m for n, m in bones_s.items() if n not in shank_names}, cut.skin)
+    # the envelope contains the bone caps themselves; check the skin without them
+    level = cut.plane_point @ cut.plane_normal
+    own_caps = np.zeros(len(cut.skin.faces), dtype=bool)
+    for bone in (cut.tibia, cut.fibula):
+        caps = bone.vertices[bone.faces[np.abs(bone.vertices @ cut.plane_normal - level)[bone.faces].max(axis=1) < 1e-6]]
+        centres = caps.mean(axis=1)
+        tree = trimesh.Trimesh(cut.skin.vertices, cut.skin.faces, process=False).triangles_center
+        from scipy.spatial import cKDTree
+        d, _ = cKDTree(centres).query(tree)
+        own_caps |= d < 1e-9
+    skin_only = trimesh.Trimesh(cut.skin.vertices, cut.skin.faces[~own_caps], process=False)
+    crossings = intersect.intersection_count(dict(bones_s, skin=skin_only))
+    _log(f"checks: {sum(crossings.values())} intersecting faces", t0, verbose)
+    rows = []
+    for name, mesh in dict(bones_s, skin=cut.skin).items():
+        rep = reports.get(name) or reports.get(next((b for b in repaired if table_seg[b][0] == name), ""))
+        before = raw_nodes.get(name, len(skin.vertices))
+        rows.append({
+            "surface": name, "nodes_before": before, "nodes_after": len(mesh.vertices),
+            "faces_after": len(mesh.faces), "watertight": bool(mesh.is_watertight),
+            "volume_cm3": abs(mesh.volume) / 1000,
+            "volume_change_pct": (abs(mesh.volume) / raw_volume[name] - 1) * 100
+            if name in raw_volume and name not in shank_names else np.nan,
+            "hausdorff_mm": hausdorff.get(name, np.nan),
+            "min_gap_mm": neighbours[name][1] if name in neighbours else np.nan,
+            "nearest": neighbours[name][0] if name in neighbours else "",
+            "min_skin_clearance_mm": clearance.get(name, np.nan),
+            "dropped_components": rep.dropped_components if rep else 0,
+        })
+    table = pd.DataFrame(rows).set_index("surface")
+    foot_vol = {n: v for n, v in raw_volume.items() if n not in shank_names}
+    summary_crossings = {f"{a}|{b}": k for (a, b), k in crossings.items()}
+    total_change = (sum(abs(bones_s[n].volume) for n in foot_vol) / sum(foot_vol.values()) - 1) * 100
+    summary = {
+        "n_bone_segments": len([n for n in bones_s if n not in shank_names]),
+        "surface_nodes_before": int(before_nodes),
+        "surface_nodes_after": int(sum(len(m.vertices) for m in dict(bones_s, skin=cut.skin).values())),
+        "all_watertight": bool(table["watertight"].all()),
+        "min_bone_gap_mm": float(np.nanmin(table["min_gap_mm"])),
+        "min_skin_clearance_mm": float(np.nanmin(table["min_skin_clearance_mm"])),
+        "max_hausdorff_mm": float(np.nanmax(table["hausdorff_mm"])),
+        "max_volume_change_pct": float(np.nanmax(np.abs(table.loc[list(foot_vol), "volume_change_pct"]))),
+        "total_bone_volume_change_pct": float(total_change),
+        "n_intersecting_faces": int(sum(crossings.values())),
+        "envelope_generated": False,
+        "shank_cut_height_mm": float(height),
+        "surface_time_s": time.perf_counter() - t0,
+    }
+    summary["intersections"] = ", ".join(f"{k} ({v})" for k, v in summary_crossings.items()) or "none"
+    return PreparedSurfaces(bones_s, cut.skin, cut, axes, table, summary, gapped)
