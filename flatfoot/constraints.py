@@ -56,6 +56,44 @@ class CSMConstraints:
         return (bdd - 2 * w * (vc - bd) - w * w * (uc + h * vc - b)) / (1 + 2 * w * h + (w * h) ** 2)
 
 
+@dataclass
+class LinearConstraints:
+    """General CSM constraints Aᵀu = u_c(t) with any sparse A (n_dof × m): ties, averages, rigid links.
+
+    Unlike :class:`CSMConstraints` they cannot be eliminated; the integrator enforces them through the
+    Schur complement Aᵀ S⁻¹ A (m × m), and their multipliers L give the constraint forces A L.
+    """
+
+    A: sp.spmatrix
+    omega: float = 1000.0
+    prescribed: Prescribed | None = None
+
+    def __post_init__(self):
+        self.A = sp.csc_matrix(self.A)
+        if self.omega <= 0:
+            raise ValueError(f"CSM ω must be positive, got {self.omega}")
+
+    @property
+    def m(self) -> int:
+        return self.A.shape[1]
+
+    def targets(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        if self.prescribed is None:
+            z = np.zeros(self.m)
+            return z, z, z
+        return tuple(np.asarray(x, dtype=float) for x in self.prescribed(t))
+
+    def error(self, u: np.ndarray, t: float) -> np.ndarray:
+        return self.A.T @ u - self.targets(t)[0]
+
+    def acceleration_target(self, u: np.ndarray, v: np.ndarray, t_next: float, h: float) -> np.ndarray:
+        """The value g that Aᵀa must take in a backward-Euler step (same closed form as for selections)."""
+        b, bd, bdd = self.targets(t_next)
+        w = self.omega
+        Au, Av = self.A.T @ u, self.A.T @ v
+        return (bdd - 2 * w * (Av - bd) - w * w * (Au + h * Av - b)) / (1 + 2 * w * h + (w * h) ** 2)
+
+
 def fixed_nodes(nodes: np.ndarray, omega: float = 1000.0) -> CSMConstraints:
     """All three DOFs of ``nodes`` held at zero displacement."""
     nodes = np.asarray(nodes, dtype=np.int64)

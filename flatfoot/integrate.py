@@ -27,7 +27,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from . import solvers
-from .constraints import CSMConstraints
+from .constraints import CSMConstraints, LinearConstraints
 from .contact import Ground, PenaltyContact, penetration, solve_penalty
 
 
@@ -47,6 +47,7 @@ class Model:
     f_ext: np.ndarray | None = None  #: constant external forces, e.g. tendon pulls (3n,) (N)
     contact: PenaltyContact | None = None
     ground: Ground | None = None
+    linear: LinearConstraints | None = None  #: general constraints Aᵀu = u_c(t), besides the eliminated ones
 
     def __post_init__(self):
         n = 3 * len(self.nodes)
@@ -58,6 +59,8 @@ class Model:
             self.M = sp.diags(np.repeat(self.M, 3)).tocsr()
         self.M = sp.csr_matrix(self.M)
         self.f_ext = np.zeros(n) if self.f_ext is None else np.asarray(self.f_ext, dtype=float)
+        if self.linear is not None and self.linear.A.shape[0] != n:
+            raise ValueError(f"the general constraint matrix A must have {n} rows")
         if (self.contact is None) != (self.ground is None):
             raise ValueError("contact and ground go together: give both or neither")
         if self.contact is not None:
@@ -84,11 +87,15 @@ class State:
     ground_w: float = 0.0  #: ground velocity (m/s)
     contact_f: np.ndarray | None = None  #: penalty force per candidate node (N)
     reactions: np.ndarray | None = None  #: constraint forces L on the constrained DOFs (N)
+    linear_L: np.ndarray | None = None  #: multipliers of the general constraints
 
-    def reaction_forces(self, constraints: CSMConstraints, n_nodes: int) -> np.ndarray:
-        """Reaction force per node (n, 3); zero on unconstrained nodes."""
+    def reaction_forces(self, constraints: CSMConstraints, n_nodes: int,
+                        linear: LinearConstraints | None = None) -> np.ndarray:
+        """Constraint force per node (n, 3): L on the eliminated DOFs plus A L of the general constraints."""
         out = np.zeros(3 * n_nodes)
         out[constraints.dofs] = self.reactions
+        if linear is not None and self.linear_L is not None:
+            out += linear.A @ self.linear_L
         return out.reshape(-1, 3)
 
 
@@ -127,6 +134,45 @@ class Stepper:
     Zt: np.ndarray | None  #: (S_ff⁻¹ Pᵀ)ᵀ, one row per candidate, kept when it fits in memory
     W: np.ndarray | None  #: P S_ff⁻¹ Pᵀ
     setup_s: dict
+    lin: "Projection | None" = None  #: the general constraints' Schur complement
+
+
+@dataclass
+class Projection:
+    """General constraints A_fᵀ a = g on the free DOFs: Y = S_ff⁻¹ A_f, Q = A_fᵀ Y (dense m × m).
+
+    For a right-hand side r: a = S_ff⁻¹ r + Y Q⁻¹ (g − A_fᵀ S_ff⁻¹ r), the multipliers L = Q⁻¹(…).
+    """
+
+    A_f: sp.csc_matrix
+    A_c: sp.csc_matrix
+    Y: np.ndarray
+    Q_inv: np.ndarray
+    AtZ: np.ndarray | None = None  #: A_fᵀ S_ff⁻¹ Pᵀ (m × n_cand), with contact
+
+    def correct(self, a_r: np.ndarray, g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        L = self.Q_inv @ (g - self.A_f.T @ a_r)
+        return a_r + self.Y @ L, L
+
+
+def _projection(factor: solvers.Factor, linear: LinearConstraints, free: np.ndarray, c: np.ndarray) -> Projection:
+    A = linear.A.tocsr()
+    A_f, A_c = A[free].tocsc(), A[c].tocsc()
+    Y = factor.solve(A_f.toarray())
+    Y = Y.reshape(len(free), -1)
+    Q = A_f.T @ Y
+    return Projection(A_f, A_c, Y, np.linalg.inv(0.5 * (Q + Q.T)))
+
+
+def _project_contact(lin: Projection, Zt: np.ndarray | None, W: np.ndarray, P: sp.csr_matrix, factor, keep: bool):
+    """Contact flexibility under the general constraints: Z̃ = (I − Y Q⁻¹ A_fᵀ) Z, W̃ = P Z̃."""
+    if Zt is None:
+        raise ValueError("general constraints with contact need the flexibility Z kept in memory")
+    lin.AtZ = (lin.A_f.T @ Zt.T)  # m × n_cand
+    corr = lin.Q_inv @ lin.AtZ  # m × n_cand
+    Zt_new = Zt - corr.T @ lin.Y.T
+    W_new = W - (P @ lin.Y) @ corr
+    return Zt_new, 0.5 * (W_new + W_new.T)
 
 
 def _normal_selection(model: Model, free: np.ndarray) -> sp.csr_matrix:
@@ -162,13 +208,16 @@ def make_stepper(model: Model, h: float, backend: str | None = None, max_Z_bytes
     factor = solvers.factorize(S[free][:, free], backend)
     t1 = time.perf_counter()
     P = W = Zt = None
+    c = model.constraints.dofs
+    lin = _projection(factor, model.linear, free, c) if model.linear is not None else None
     if model.contact is not None:
         P = _normal_selection(model, free)
-        W, Zt = flexibility(factor, P, keep_Z=len(free) * P.shape[0] * 8 <= max_Z_bytes)
+        W, Zt = flexibility(factor, P, keep_Z=lin is not None or len(free) * P.shape[0] * 8 <= max_Z_bytes)
+        if lin is not None:
+            Zt, W = _project_contact(lin, Zt, W, P, factor, True)
     t2 = time.perf_counter()
-    c = model.constraints.dofs
     return Stepper(model, h, factor, free, S[free][:, c].tocsr(), S[c].tocsr(), P, Zt, W,
-                   {"factorisation_s": t1 - t0, "flexibility_s": t2 - t1, "flexibility_solve_s": factor.solve_s})
+                   {"factorisation_s": t1 - t0, "flexibility_s": t2 - t1, "flexibility_solve_s": factor.solve_s}, lin)
 
 
 def initial_state(model: Model) -> State:
@@ -179,6 +228,8 @@ def initial_state(model: Model) -> State:
         state.ground_z = float(model.normal_heights(state.u).min()) if z0 is None else float(z0)
         state.contact_f = np.zeros(len(model.contact.nodes))
     state.reactions = np.zeros(len(model.constraints.dofs))
+    if model.linear is not None:
+        state.linear_L = np.zeros(model.linear.m)
     return state
 
 
@@ -205,6 +256,10 @@ def step(st: Stepper, s: State, active: np.ndarray | None = None) -> tuple[State
     r = m.f_ext - m.K @ u_star - m.C @ s.v
     rhs = r[free] - st.S_fc @ a[c] if len(c) else r[free]
     a0 = st.factor.solve(rhs)
+    L = None
+    if st.lin is not None:
+        g = m.linear.acceleration_target(s.u, s.v, t1, h) - (st.lin.A_c.T @ a[c] if len(c) else 0.0)
+        a0, L = st.lin.correct(a0, g)
     f = None
     z_g, w_g = s.ground_z, s.ground_w
     if m.contact is not None:
@@ -214,6 +269,8 @@ def step(st: Stepper, s: State, active: np.ndarray | None = None) -> tuple[State
         cvec = z_star + h * h * g.force_N / g.mass_kg - x0
         H = (h * h) * (st.W + 1.0 / g.mass_kg)
         f, active, _ = solve_penalty(cvec, m.contact.k_N_per_m, H, active)
+        if L is not None:
+            L = L - st.lin.Q_inv @ (st.lin.AtZ @ f)
         if st.Zt is None:
             a[free] = a0 + st.factor.solve(st.P.T @ f)
         else:  # Z f: read only the active rows when few are active, else one BLAS pass without a copy
@@ -227,7 +284,9 @@ def step(st: Stepper, s: State, active: np.ndarray | None = None) -> tuple[State
     v = s.v + h * a
     u = u_star + h * h * a
     reactions = (st.S_c @ a - r[c]) if len(c) else np.zeros(0)
-    return State(t1, u, v, z_g, w_g, f, reactions), active
+    if L is not None and len(c):
+        reactions = reactions - st.lin.A_c @ L  # the general constraints' force on these DOFs is not a support's
+    return State(t1, u, v, z_g, w_g, f, reactions, L), active
 
 
 def simulate(model: Model, dt: float, t_end: float, record_every: int = 1, progress: bool = True,
@@ -257,9 +316,11 @@ def simulate(model: Model, dt: float, t_end: float, record_every: int = 1, progr
         heights = model.normal_heights(s.u) if model.contact is not None else np.zeros(0)
         d = penetration(heights, s.ground_z) if model.contact is not None else np.zeros(0)
         normal = model.ground.normal if model.ground is not None else np.array([0.0, 0.0, 1.0])
-        reaction_n = float(s.reaction_forces(model.constraints, len(model.nodes)).sum(axis=0) @ normal)
+        reaction_n = float(s.reaction_forces(model.constraints, len(model.nodes)).sum(axis=0) @ normal)  # supports
         err = float(np.abs(s.u[model.constraints.dofs] - model.constraints.targets(s.t)[0]).max()) \
             if len(model.constraints.dofs) else 0.0  # max |Aᵀu − u_c|
+        if model.linear is not None:
+            err = max(err, float(np.abs(model.linear.error(s.u, s.t)).max()))
         hist.rows.append((s.t, model.ground.force_N if model.ground else 0.0, float(f.sum()), reaction_n, kin,
                           strain, con, work, float(d.max()) if len(d) else 0.0, int((f > 0).sum()), s.ground_z, err))
         return kin + strain + con
@@ -274,6 +335,8 @@ def simulate(model: Model, dt: float, t_end: float, record_every: int = 1, progr
             work += model.ground.force_N * (new.ground_z - s.ground_z)
         if len(model.constraints.dofs):
             work += float(new.reactions @ du[model.constraints.dofs])
+        if model.linear is not None:
+            work += float((model.linear.A @ new.linear_L) @ du)
         s = new
         if not (np.isfinite(s.u).all() and np.isfinite(s.v).all()):
             raise SimulationDiverged(f"NaN or infinite displacement at t = {s.t:.6g} s (step {k}); "
@@ -307,12 +370,19 @@ def static_equilibrium(model: Model, backend: str | None = None) -> State:
     u[c] = model.constraints.targets(0.0)[0]
     rhs = model.f_ext[free] - (K[free][:, c] @ u[c] if len(c) else 0.0)
     u0 = factor.solve(rhs)
+    lin = L = None
+    if model.linear is not None:
+        lin = _projection(factor, model.linear, free, c)
+        b = model.linear.targets(0.0)[0] - (lin.A_c.T @ u[c] if len(c) else 0.0)
+        u0, L = lin.correct(u0, b)
     state = State(0.0, u, np.zeros(n))
     if model.contact is None:
         u[free] = u0
     else:
         P = _normal_selection(model, free)
         G, Zt = flexibility(factor, P, keep_Z=True)
+        if lin is not None:
+            Zt, G = _project_contact(lin, Zt, G, P, factor, True)
         k, F = model.contact.k_N_per_m, model.ground.force_N
         x0 = model.nodes[model.contact.nodes] @ model.ground.normal + P @ u0
         active = x0 <= x0.min() + 1e-3
@@ -335,5 +405,11 @@ def static_equilibrium(model: Model, backend: str | None = None) -> State:
             raise RuntimeError("static contact active set did not settle in 200 iterations")
         u[free] = u0 + f @ Zt
         state.ground_z, state.contact_f = float(z_g), f
+        if L is not None:
+            L = L - lin.Q_inv @ (lin.AtZ @ f)
     state.reactions = (K[c] @ u - model.f_ext[c]) if len(c) else np.zeros(0)
+    if L is not None:
+        state.linear_L = L
+        if len(c):
+            state.reactions = state.reactions - lin.A_c @ L
     return state

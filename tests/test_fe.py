@@ -187,3 +187,50 @@ def test_tendon_forces_scale_with_body_weight_and_sum_along_their_lines():
                                         loads.TendonLoad("fdl", np.array([3]), np.array([1.0, 0, 0]), 5.0)])
     assert vec.reshape(-1, 3).sum(axis=0) == pytest.approx([5.0, 0, 90.0])
     assert vec.reshape(-1, 3)[1, 2] == pytest.approx(30.0)
+
+
+def _tied_block(mats, with_contact: bool):
+    """Soft block fixed at its top; general constraints tie two bottom corners' z and hold the bottom's mean x."""
+    mesh = box_mesh((0.02, 0.02, 0.02), (4, 4, 4), "soft_tissue")
+    P = assembly.assemble_partial(mesh.nodes, mesh.tets, mesh.material, mesh.names)
+    z = mesh.nodes[:, 2]
+    top, bottom = np.flatnonzero(np.isclose(z, 0.02)), np.flatnonzero(np.isclose(z, 0.0))
+    i, j = bottom[0], bottom[-1]
+    n = 3 * len(mesh.nodes)
+    cols = [sp.csc_matrix(([1.0, -1.0], ([3 * i + 2, 3 * j + 2], [0, 0])), shape=(n, 1)),
+            sp.csc_matrix((np.full(len(bottom), 1.0 / len(bottom)), (3 * bottom, np.zeros(len(bottom), int))),
+                          shape=(n, 1))]
+    linear = constraints.LinearConstraints(sp.hstack(cols).tocsc(), 1000.0)
+    f = np.zeros(n)
+    f[3 * bottom] = np.linspace(0.0, 1.0, len(bottom))  # an uneven sideways pull; the mean-x tie resists its sum
+    cand = bottom[1:-1]
+    kw = dict(contact=contact.paper_penalty(cand), ground=contact.Ground(10.0, 0.05)) if with_contact else {}
+    return integrate.Model(mesh.nodes, P.K_ela(mats), P.K_vis(mats), P.M(mats), constraints.fixed_nodes(top), f,
+                           linear=linear, **kw), linear, f
+
+
+@pytest.mark.parametrize("with_contact", [False, True])
+def test_general_constraints_hold_statically_and_dynamically(mats, with_contact):
+    model, linear, f = _tied_block(mats, with_contact)
+    static = integrate.static_equilibrium(model)
+    assert np.abs(linear.A.T @ static.u).max() < 1e-12
+    # equilibrium: K u = f + A L + contact + support reactions
+    total = static.reaction_forces(model.constraints, len(model.nodes), linear).sum(axis=0)
+    contact_z = static.contact_f.sum() if with_contact else 0.0
+    np.testing.assert_allclose(total + f.reshape(-1, 3).sum(axis=0) + [0, 0, contact_z], 0.0, atol=1e-9)
+    final, hist, _ = integrate.simulate(model, 1e-4, 0.06, progress=False)
+    assert np.abs(linear.A.T @ final.u).max() < 1e-3 * np.abs(static.u).max()
+    assert np.abs(final.u - static.u).max() < 1e-2 * np.abs(static.u).max()
+    assert np.abs(final.linear_L - static.linear_L).max() < 1e-2 * np.abs(static.linear_L).max()
+
+
+def test_general_constraint_error_decays_like_csm():
+    mats = materials.load_materials()
+    model, linear, _ = _tied_block(mats, False)
+    model.f_ext[:] = 0.0
+    s0 = integrate.initial_state(model)
+    bottom_i = int(linear.A[:, 0].nonzero()[0][0])
+    s0.u[bottom_i] = 1e-4  # tie violated by 0.1 mm at t = 0
+    _, hist, _ = integrate.simulate(model, 1e-5, 0.006, progress=False, initial=s0)
+    e = hist["constraint_error_m"] / 1e-4
+    np.testing.assert_allclose(e, constraints.csm_decay(hist["t_s"], 1000.0), atol=3e-3)
