@@ -28,6 +28,9 @@ export PYVISTA_JUPYTER_BACKEND := static
 
 PATIENT_NAME := $(notdir $(abspath $(PATIENT)))
 RUN      := build/executed/$(PROFILE)/$(PATIENT_NAME)
+# Chapters' artefacts: build/runs/<patient id>/ for the paper profile, build/<profile>/runs/… for others,
+# so a quick ci run never overwrites the figures of a paper run.
+OUT_ROOT := $(abspath build)$(if $(filter paper,$(PROFILE)),,/$(PROFILE))
 STAMP    := build/inputs/$(PATIENT_NAME).sha256
 NOTEBOOKS ?= $(sort $(wildcard notebooks/[0-9][0-9]_*.ipynb))
 EXECUTED := $(patsubst notebooks/%,$(RUN)/%,$(NOTEBOOKS))
@@ -74,11 +77,11 @@ data-check: | $(ENV)
 
 # --- notebooks → executed notebooks (papermill, kernel 'flatfoot') ----------------------------------------
 execute: $(EXECUTED)
-$(RUN)/%.ipynb: notebooks/%.ipynb $(SOURCES) params/$(PROFILE).yaml $(STAMP) $(KERNEL) | $(ENV)
+$(RUN)/%.ipynb: notebooks/%.ipynb $(SOURCES) params/$(PROFILE).yaml $(STAMP) $(KERNEL) Makefile | $(ENV)
 	@mkdir -p $(@D)
 	@echo "── executing $< (patient $(PATIENT_NAME), profile $(PROFILE))"
 	$(PY) -m papermill $< $(@D)/.$(@F).part.ipynb -k flatfoot --cwd notebooks --log-level WARNING --no-progress-bar \
-	  -f params/$(PROFILE).yaml -p patient $(abspath $(PATIENT)) -p build_dir $(abspath build)
+	  -f params/$(PROFILE).yaml -p patient $(abspath $(PATIENT)) -p build_dir $(OUT_ROOT)
 	$(PY) -m flatfoot.cli check-executed $(@D)/.$(@F).part.ipynb
 	@mv $(@D)/.$(@F).part.ipynb $@
 

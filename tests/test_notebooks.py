@@ -32,8 +32,9 @@ def make(*args: str) -> subprocess.CompletedProcess:
                           env=env, timeout=900)
 
 
-def summary(patient_id: str, notebook: str) -> dict:
-    return json.loads((paths.ROOT / "build" / "runs" / patient_id / notebook / "summary.json").read_text())
+def summary(patient_id: str, notebook: str, profile: str = "ci") -> dict:
+    root = paths.ROOT / "build" if profile == "paper" else paths.ROOT / "build" / profile
+    return json.loads((root / "runs" / patient_id / notebook / "summary.json").read_text())
 
 
 def test_every_notebook_declares_its_summary_keys():
