@@ -213,3 +213,111 @@ def ensure_clearance(skin: trimesh.Trimesh, bones: dict[str, trimesh.Trimesh], c
     end = min(proximity.skin_clearance(bones, out).values())
     moved = int((np.linalg.norm(out.vertices - skin.vertices, axis=1) > 1e-9).sum())
     return out, {"min_clearance_before_mm": start, "min_clearance_after_mm": end, "moved_skin_vertices": moved}
+
+
+def _grid_sdf(mesh: trimesh.Trimesh, origin: np.ndarray, spacing: float, dims: np.ndarray,
+              sample_mm: float, cap_mm: float) -> np.ndarray:
+    """Signed distance (negative inside) on a grid: side by column parity, size by nearest surface sample.
+
+    Only the triangles near the grid box are sampled, every ``sample_mm`` (size error below about
+    half of that); distances beyond ``cap_mm`` are reported as ``cap_mm``.
+    """
+    from scipy.spatial import cKDTree  # noqa: PLC0415
+
+    inside = proximity.grid_inside(mesh, origin, spacing, dims)
+    lo, hi = origin - 2 * spacing, origin + spacing * (np.asarray(dims) - 1) + 2 * spacing
+    centres = mesh.triangles_center
+    near = np.all((centres >= lo - 5) & (centres <= hi + 5), axis=1)
+    sub = trimesh.Trimesh(mesh.vertices, mesh.faces[near], process=False)
+    tri = sub.triangles
+    per_tri = np.clip(np.ceil(np.linalg.norm(tri - np.roll(tri, 1, axis=1), axis=2).max(axis=1) / sample_mm), 1, 24)
+    chunks = []
+    for k in np.unique(per_tri).astype(int):  # a barycentric lattice fine enough for each triangle
+        i, j = np.meshgrid(np.arange(k + 1), np.arange(k + 1), indexing="ij")
+        keep = i + j <= k
+        w = np.c_[i[keep], j[keep], k - i[keep] - j[keep]] / k
+        chunks.append(np.einsum("pk,fkd->fpd", w, tri[per_tri == k]).reshape(-1, 3))
+    samples = np.vstack(chunks)
+    axes = [origin[i] + spacing * np.arange(dims[i]) for i in range(3)]
+    X, Y, Z = np.meshgrid(*axes, indexing="ij")
+    dist, _ = cKDTree(samples).query(np.c_[X.ravel(), Y.ravel(), Z.ravel()], distance_upper_bound=cap_mm,
+                                     workers=-1)
+    dist = np.minimum(dist, cap_mm)
+    return np.where(inside.ravel(), -dist, dist).reshape(inside.shape)
+
+
+def _closed_level_set(field: np.ndarray, origin: np.ndarray, spacing: float) -> trimesh.Trimesh | None:
+    """Closed surface of {field > 0} (grid indexed [x, y, z]); the grid's outer layer is forced outside."""
+    import pyvista as pv  # noqa: PLC0415
+
+    f = field.copy()
+    f[0], f[-1], f[:, 0], f[:, -1], f[:, :, 0], f[:, :, -1] = -1.0, -1.0, -1.0, -1.0, -1.0, -1.0
+    grid = pv.ImageData(dimensions=f.shape, spacing=(spacing,) * 3, origin=origin)
+    grid.point_data["f"] = f.ravel(order="F")  # VTK: x fastest
+    surf = grid.contour([0.0], scalars="f", method="flying_edges")
+    if surf.n_cells == 0:
+        return None
+    surf = surf.triangulate().clean()
+    mesh = trimesh.Trimesh(np.asarray(surf.points), surf.faces.reshape(-1, 4)[:, 1:], process=True)
+    if not mesh.is_watertight:
+        return None
+    if mesh.volume < 0:
+        mesh.invert()
+    return mesh
+
+
+def carve_pair(a: trimesh.Trimesh, b: trimesh.Trimesh, gap_mm: float, spacing_mm: float = 0.25,
+               pad_mm: float = 2.0) -> tuple[trimesh.Trimesh, trimesh.Trimesh]:
+    """Open the contact between two closed surfaces into ``gap_mm`` by carving each along the offset bisector.
+
+    With signed distances d_a, d_b (negative inside), a keeps only {d_b − d_a ≥ g} and b only
+    {d_a − d_b ≥ g}: each loses half of the overlap plus half of the gap, only where the two are too
+    close, and the new faces lie g apart. The carved regions are the zero sets of g − (d_b − d_a) and
+    g − (d_a − d_b) on a local grid around the contact, removed with a robust boolean, so no fold or
+    self-intersection can appear.
+    """
+    from . import booleans  # noqa: PLC0415
+
+    reach = gap_mm + 1.0
+    pa = a.vertices[proximity.signed_gap(a.vertices, b) < reach]
+    pb = b.vertices[proximity.signed_gap(b.vertices, a) < reach]
+    if len(pa) + len(pb) == 0:
+        return a, b
+    pts = np.vstack([pa, pb])
+    origin = pts.min(axis=0) - pad_mm
+    dims = np.ceil((pts.max(axis=0) + pad_mm - origin) / spacing_mm).astype(int) + 1
+    cap = gap_mm + 1.5  # farther than this, capped distances still put every point on the right side of f = g
+    da = _grid_sdf(a, origin, spacing_mm, dims, spacing_mm, cap)
+    db = _grid_sdf(b, origin, spacing_mm, dims, spacing_mm, cap)
+    out = []
+    for mesh, field in ((a, gap_mm - (db - da)), (b, gap_mm - (da - db))):
+        cutter = _closed_level_set(field, origin, spacing_mm)
+        if cutter is None:
+            out.append(mesh)
+            continue
+        carved = booleans.from_manifold(booleans.to_manifold(mesh) - booleans.to_manifold(cutter))
+        out.append(booleans.drop_slivers(carved))
+    return out[0], out[1]
+
+
+def carve_gaps(meshes: dict[str, trimesh.Trimesh], min_gap_mm: float = 1.0, spacing_mm: float = 0.25,
+               margin_mm: float = 0.2, verbose: bool = False) -> tuple[dict[str, trimesh.Trimesh], GapReport]:
+    """:func:`carve_pair` for every pair closer than ``min_gap_mm`` (``margin_mm`` covers the grid error)."""
+    current = {n: m.copy() for n, m in meshes.items()}
+    target = min_gap_mm + margin_mm
+    before_pairs = pair_gaps(current, target + 2.0)
+    for (a, b), _ in sorted(before_pairs.items(), key=lambda kv: kv[1]):
+        g_now = proximity.min_gap(current[a], current[b], margin=target + 2.0)
+        if g_now >= min_gap_mm:
+            continue
+        current[a], current[b] = carve_pair(current[a], current[b], target, spacing_mm)
+        if verbose:
+            g_new = proximity.min_gap(current[a], current[b], margin=target + 2.0)
+            print(f"  carved {a} | {b}: {g_now:.2f} → {g_new:.2f} mm", flush=True)
+    for n, m in current.items():
+        if m.body_count != 1 or not m.is_watertight:
+            raise ValueError(f"carving the joint gaps split or opened '{n}' ({m.body_count} pieces)")
+    after = min(pair_gaps(current, target + 2.0).values(), default=np.inf)
+    moved = {n: int((proximity.signed_gap(meshes[n].vertices, current[n]) > 1e-6).sum()) for n in meshes}
+    return current, GapReport(0, min(before_pairs.values(), default=np.inf), after, moved,
+                              {n: float(proximity.signed_gap(meshes[n].vertices, current[n]).max()) for n in meshes})

@@ -70,3 +70,54 @@ def skin_clearance(bones: dict[str, trimesh.Trimesh], skin: trimesh.Trimesh) -> 
     """Per bone, the least soft-tissue thickness between it and the skin (mm; negative = it pierces the skin)."""
     surface = polydata(skin)
     return {n: float(-signed_gap(m.vertices, surface).max()) for n, m in bones.items()}
+
+
+def grid_inside(mesh: trimesh.Trimesh, origin: np.ndarray, spacing: float, dims: np.ndarray) -> np.ndarray:
+    """Inside/outside of a closed surface at every point of a regular grid, by ray parity along z columns.
+
+    Each triangle is intersected with the vertical lines of the grid columns under its xy-footprint
+    (half-open edge rule, so a line through a shared edge counts once); a grid point is inside when an
+    odd number of crossings lie below it. Exact up to floating point, and fast: work scales with the
+    triangles' footprints, not with the number of grid points. Returns a bool array (nx, ny, nz).
+    """
+    nx, ny, nz = (int(d) for d in dims)
+    T = np.asarray(mesh.triangles, dtype=float)
+    gx = (T[:, :, 0] - origin[0]) / spacing
+    gy = (T[:, :, 1] - origin[1]) / spacing
+    ix0, ix1 = np.ceil(gx.min(axis=1)).astype(int), np.floor(gx.max(axis=1)).astype(int)
+    iy0, iy1 = np.ceil(gy.min(axis=1)).astype(int), np.floor(gy.max(axis=1)).astype(int)
+    ix0, iy0 = np.maximum(ix0, 0), np.maximum(iy0, 0)
+    ix1, iy1 = np.minimum(ix1, nx - 1), np.minimum(iy1, ny - 1)
+    wx, wy = np.maximum(ix1 - ix0 + 1, 0), np.maximum(iy1 - iy0 + 1, 0)
+    count = wx * wy
+    tri = np.repeat(np.arange(len(T)), count)
+    local = np.arange(count.sum()) - np.repeat(np.cumsum(count) - count, count)
+    cx = ix0[tri] + local % np.maximum(wx[tri], 1)
+    cy = iy0[tri] + local // np.maximum(wx[tri], 1)
+    px, py = cx.astype(float), cy.astype(float)
+    ax, ay = gx[tri, 0], gy[tri, 0]
+    bx, by = gx[tri, 1], gy[tri, 1]
+    qx, qy = gx[tri, 2], gy[tri, 2]
+
+    def edge(x0, y0, x1, y1):
+        return (x1 - x0) * (py - y0) - (y1 - y0) * (px - x0)
+
+    w0, w1, w2 = edge(bx, by, qx, qy), edge(qx, qy, ax, ay), edge(ax, ay, bx, by)
+    area = w0 + w1 + w2
+
+    def owns(w, x0, y0, x1, y1):  # top-left rule: points on an edge belong to one side only
+        dx, dy = x1 - x0, y1 - y0
+        top_left = (dy > 0) | ((dy == 0) & (dx < 0))
+        return (w > 0) | ((w == 0) & top_left)
+
+    pos = owns(w0, bx, by, qx, qy) & owns(w1, qx, qy, ax, ay) & owns(w2, ax, ay, bx, by) & (area > 0)
+    neg = owns(-w0, qx, qy, bx, by) & owns(-w1, ax, ay, qx, qy) & owns(-w2, bx, by, ax, ay) & (area < 0)
+    hit = pos | neg
+    l0, l1, l2 = w0[hit] / area[hit], w1[hit] / area[hit], w2[hit] / area[hit]
+    z = l0 * T[tri[hit], 0, 2] + l1 * T[tri[hit], 1, 2] + l2 * T[tri[hit], 2, 2]
+    kz = np.clip(np.ceil((z - origin[2]) / spacing).astype(int), 0, nz)  # first grid index above the crossing
+    col = cx[hit] * ny + cy[hit]
+    hist = np.zeros((nx * ny, nz + 1), dtype=np.int32)
+    np.add.at(hist, (col, kz), 1)
+    below = np.cumsum(hist, axis=1)[:, :nz]
+    return (below % 2 == 1).reshape(nx, ny, nz)

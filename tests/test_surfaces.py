@@ -125,3 +125,31 @@ def test_prepare_surfaces_on_the_phantom(phantom):
     assert abs(s["surface_nodes_after"] / 3000 - 1) < 0.10
     assert r.skin.is_watertight and r.cut.tibia.is_watertight
     assert set(r.table.index) == set(r.bones) | {"skin"}
+
+
+def test_grid_inside_matches_a_sphere_exactly():
+    sphere = trimesh.creation.icosphere(subdivisions=4, radius=5.0)
+    sphere.apply_translation([0.013, -0.021, 0.007])
+    origin, h, dims = np.array([-8.0, -8.0, -8.0]), 0.2, np.array([81, 81, 81])
+    inside = proximity.grid_inside(sphere, origin, h, dims)
+    X, Y, Z = np.meshgrid(*[origin[i] + h * np.arange(dims[i]) for i in range(3)], indexing="ij")
+    r = np.linalg.norm(np.stack([X, Y, Z], axis=-1) - [0.013, -0.021, 0.007], axis=-1)
+    clear = np.abs(r - 5.0) > 0.02  # the icosphere's facets lie within 0.02 mm of the sphere
+    assert np.array_equal(inside[clear], (r < 5.0)[clear])
+
+
+def test_carving_opens_an_exact_gap_without_touching_the_rest():
+    a = trimesh.creation.icosphere(subdivisions=4, radius=5.0)
+    b = a.copy()
+    b.apply_translation([9.0, 0, 0])  # 1 mm overlap
+    a2, b2 = gaps.carve_pair(a, b, 1.2)
+    gap = proximity.min_gap(a2, b2)
+    assert 1.0 <= gap <= 1.5
+    assert a2.is_watertight and b2.is_watertight and a2.body_count == 1
+    from flatfoot import intersect
+    assert intersect.intersecting_faces(a2, b2) == 0 and intersect.intersecting_faces(a2) == 0
+    # each sphere lost a cap of height ≈ (1 + 1.2) / 2 = 1.1 mm: V = π h² (3r − h) / 3
+    cap = np.pi * 1.1**2 * (3 * 5.0 - 1.1) / 3
+    assert a.volume - a2.volume == pytest.approx(cap, rel=0.15)  # grid error ≈ 0.1 mm of cap height
+    far = a.vertices[:, 0] < 2.0
+    assert np.abs(proximity.signed_gap(a.vertices[far], a2)).max() < 1e-6
