@@ -1,10 +1,11 @@
 """Paper §II.A: from a patient's raw surfaces to clean, non-intersecting, simplified closed surfaces.
 
 Order (each step one module): repair every surface (:mod:`repair`) → group bones into segments
-(:mod:`segments`) → open joint gaps (:mod:`gaps`) → guarantee soft tissue under the skin → trim the
-shank a little above the cut → simplify toward the node budget (:mod:`simplify`) → restore gaps and
-clearance on the simplified surfaces → cut the shank on one plane with conforming caps (:mod:`shank`)
-→ checks and a report per surface.
+(:mod:`segments`) → trim the shank a little above the cut → open joint gaps by carving along the
+offset bisector (:func:`gaps.carve_gaps`) → guarantee soft tissue under the skin → simplify toward the
+node budget (:mod:`simplify`) → restore the small losses of gap and clearance on the simplified
+surfaces by moving vertices (:func:`gaps.resolve_gaps`) → cut the shank on one plane with conforming
+caps (:mod:`shank`) → checks and a report per surface.
 """
 
 from __future__ import annotations
@@ -76,7 +77,7 @@ def prepare_surfaces(patient: Patient, params: SurfaceParams | None = None, verb
                                                           * axes.up, cap=False)
     trimmed_skin.merge_vertices()
     before_nodes = sum(len(m.vertices) for m in segs.values()) + len(trimmed_skin.vertices)
-    gapped, gap_rep = gaps.resolve_gaps(segs, params.min_gap_mm)
+    gapped, gap_rep = gaps.carve_gaps(segs, params.min_gap_mm)
     _log(f"joint gaps: {gap_rep.min_gap_before_mm:.2f} → {gap_rep.min_gap_after_mm:.2f} mm", t0, verbose)
     cleared, clear_rep = gaps.ensure_clearance(trimmed_skin, gapped, params.min_skin_clearance_mm)
     _log(f"skin clearance: {clear_rep['min_clearance_before_mm']:.2f} → {clear_rep['min_clearance_after_mm']:.2f} mm",
