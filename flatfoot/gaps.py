@@ -27,14 +27,6 @@ def _smoother(mesh: trimesh.Trimesh) -> sp.csr_matrix:
     return (0.5 * sp.identity(n) + 0.5 * sp.diags(1.0 / np.maximum(deg, 1)) @ A).tocsr()
 
 
-def _smooth_field(S: sp.csr_matrix, d: np.ndarray, passes: int) -> np.ndarray:
-    """Spread a non-negative scalar field over the surface without lowering its peaks."""
-    out = d.copy()
-    for _ in range(passes):
-        out = np.maximum(d, S @ out)
-    return out
-
-
 def _near_pairs(meshes: dict[str, trimesh.Trimesh], margin: float) -> list[tuple[str, str]]:
     names = list(meshes)
     pairs = []

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 import trimesh
+from scipy.spatial import cKDTree
 
 from . import booleans, frame, gaps, intersect, proximity, segments, shank, simplify
 from .patient import Patient
@@ -102,12 +103,10 @@ def prepare_surfaces(patient: Patient, params: SurfaceParams | None = None, verb
     # the envelope contains the bone caps themselves; check the skin without them
     level = cut.plane_point @ cut.plane_normal
     own_caps = np.zeros(len(cut.skin.faces), dtype=bool)
+    skin_centres = cut.skin.triangles_center
     for bone in (cut.tibia, cut.fibula):
-        caps = bone.vertices[bone.faces[np.abs(bone.vertices @ cut.plane_normal - level)[bone.faces].max(axis=1) < 1e-6]]
-        centres = caps.mean(axis=1)
-        tree = trimesh.Trimesh(cut.skin.vertices, cut.skin.faces, process=False).triangles_center
-        from scipy.spatial import cKDTree
-        d, _ = cKDTree(centres).query(tree)
+        on_cap = np.abs(bone.vertices @ cut.plane_normal - level)[bone.faces].max(axis=1) < 1e-6
+        d, _ = cKDTree(bone.triangles_center[on_cap]).query(skin_centres)
         own_caps |= d < 1e-9
     skin_only = trimesh.Trimesh(cut.skin.vertices, cut.skin.faces[~own_caps], process=False)
     crossings = intersect.intersection_count(dict(bones_s, skin=skin_only))
