@@ -67,6 +67,28 @@ class ShankCut:
     cap_nodes: dict[str, np.ndarray]  #: per bone, the cap vertices (indices into that bone's surface)
 
 
+def cap_overlap_mm2(cut: "ShankCut") -> float:
+    """How badly the envelope's flat top fails to tile the skin's cross-section once (mm²; 0 when exact).
+
+    Sum of the on-plane triangles' areas minus the area of their union (overlaps), plus the difference
+    between that union and the area inside the outline (gaps).
+    """
+    from shapely.geometry import Polygon  # noqa: PLC0415
+    from shapely.ops import unary_union  # noqa: PLC0415
+
+    env, up = cut.skin, cut.plane_normal
+    level = cut.plane_point @ up
+    faces = env.faces[_cap_faces(env, up, level)]
+    e1 = np.cross(up, [1.0, 0, 0]) if abs(up[0]) < 0.9 else np.cross(up, [0, 1.0, 0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(up, e1)
+    uv = np.c_[env.vertices @ e1, env.vertices @ e2]
+    tris = [Polygon(uv[f]) for f in faces]
+    union = unary_union(tris)
+    outline = Polygon(uv[max(boundary_loops(faces), key=len)])
+    return float(sum(t.area for t in tris) - union.area + abs(outline.area - union.area))
+
+
 def _cap_faces(mesh: trimesh.Trimesh, normal: np.ndarray, level: float, tol: float = 1e-6) -> np.ndarray:
     on = np.abs(mesh.vertices @ normal - level) < tol
     return np.flatnonzero(on[mesh.faces].all(axis=1))

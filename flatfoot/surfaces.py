@@ -17,7 +17,6 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 import trimesh
-from scipy.spatial import cKDTree
 
 from . import booleans, frame, gaps, intersect, proximity, segments, shank, simplify
 from .patient import Patient
@@ -100,16 +99,17 @@ def prepare_surfaces(patient: Patient, params: SurfaceParams | None = None, verb
     shank_names = ("tibia", "fibula")
     # the cut tibia and fibula end on the skin's cap plane: clearance is a foot-bone property
     clearance = proximity.skin_clearance({n: m for n, m in bones_s.items() if n not in shank_names}, cut.skin)
-    # the envelope contains the bone caps themselves; check the skin without them
+    # Coplanar faces on the cut plane (annulus and bone caps) touch along shared edges, which VCG's
+    # coplanar triangle test reports as crossings; they are checked instead by the tiling test
+    # (shank.cap_overlap_mm2) plus "nothing above the plane", and every other face by VCG.
     level = cut.plane_point @ cut.plane_normal
-    own_caps = np.zeros(len(cut.skin.faces), dtype=bool)
-    skin_centres = cut.skin.triangles_center
-    for bone in (cut.tibia, cut.fibula):
-        on_cap = np.abs(bone.vertices @ cut.plane_normal - level)[bone.faces].max(axis=1) < 1e-6
-        d, _ = cKDTree(bone.triangles_center[on_cap]).query(skin_centres)
-        own_caps |= d < 1e-9
-    skin_only = trimesh.Trimesh(cut.skin.vertices, cut.skin.faces[~own_caps], process=False)
-    crossings = intersect.intersection_count(dict(bones_s, skin=skin_only))
+    final = dict(bones_s, skin=cut.skin)
+    above_mm = max(float((m.vertices @ cut.plane_normal).max() - level) for m in final.values())
+    off_plane = {n: trimesh.Trimesh(m.vertices, m.faces[np.abs(m.vertices @ cut.plane_normal - level)[m.faces]
+                                                          .max(axis=1) >= 1e-6], process=False)
+                 for n, m in final.items()}
+    crossings = intersect.intersection_count(off_plane)
+    cap_overlap = shank.cap_overlap_mm2(cut)
     _log(f"checks: {sum(crossings.values())} intersecting faces", t0, verbose)
     rows = []
     for name, mesh in dict(bones_s, skin=cut.skin).items():
@@ -142,6 +142,8 @@ def prepare_surfaces(patient: Patient, params: SurfaceParams | None = None, verb
         "max_volume_change_pct": float(np.nanmax(np.abs(table.loc[list(foot_vol), "volume_change_pct"]))),
         "total_bone_volume_change_pct": float(total_change),
         "n_intersecting_faces": int(sum(crossings.values())),
+        "cap_overlap_mm2": float(cap_overlap),
+        "max_height_above_cut_mm": float(above_mm),
         "envelope_generated": False,
         "shank_cut_height_mm": float(height),
         "surface_time_s": time.perf_counter() - t0,

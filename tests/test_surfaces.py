@@ -125,6 +125,9 @@ def test_prepare_surfaces_on_the_phantom(phantom):
     assert abs(s["surface_nodes_after"] / 3000 - 1) < 0.10
     assert r.skin.is_watertight and r.cut.tibia.is_watertight
     assert set(r.table.index) == set(r.bones) | {"skin"}
+    # the cap plane is tiled exactly once, nothing rises above it, and no faces cross anywhere else
+    assert s["cap_overlap_mm2"] < 1e-6 and s["max_height_above_cut_mm"] < 1e-9
+    assert s["n_intersecting_faces"] == 0, s["intersections"]
 
 
 def test_grid_inside_matches_a_sphere_exactly():
@@ -153,3 +156,16 @@ def test_carving_opens_an_exact_gap_without_touching_the_rest():
     assert a.volume - a2.volume == pytest.approx(cap, rel=0.15)  # grid error ≈ 0.1 mm of cap height
     far = a.vertices[:, 0] < 2.0
     assert np.abs(proximity.signed_gap(a.vertices[far], a2)).max() < 1e-6
+
+
+def test_cap_tiling_check_sees_an_overlap(phantom):
+    from flatfoot import frame, shank
+
+    axes = frame.foot_axes(phantom.bones)
+    cut = shank.cut_shank(phantom.bones["tibia"], phantom.bones["fibula"], phantom.skin, axes, 110.0)
+    assert shank.cap_overlap_mm2(cut) < 1e-6
+    level = cut.plane_point @ cut.plane_normal
+    on = np.flatnonzero(np.abs(cut.skin.vertices @ cut.plane_normal - level)[cut.skin.faces].max(axis=1) < 1e-6)
+    doubled = trimesh.Trimesh(cut.skin.vertices, np.vstack([cut.skin.faces, cut.skin.faces[on[:1]]]), process=False)
+    cut.skin = doubled
+    assert shank.cap_overlap_mm2(cut) == pytest.approx(doubled.area_faces[on[0]], rel=1e-6)
