@@ -162,7 +162,8 @@ def test_cap_tiling_check_sees_an_overlap(phantom):
     from flatfoot import frame, shank
 
     axes = frame.foot_axes(phantom.bones)
-    cut = shank.cut_shank(phantom.bones["tibia"], phantom.bones["fibula"], phantom.skin, axes, 110.0)
+    height = shank.default_cut_height_mm(axes, phantom.bones, phantom.skin)
+    cut = shank.cut_shank(phantom.bones["tibia"], phantom.bones["fibula"], phantom.skin, axes, height)
     assert shank.cap_overlap_mm2(cut) < 1e-6
     level = cut.plane_point @ cut.plane_normal
     on = np.flatnonzero(np.abs(cut.skin.vertices @ cut.plane_normal - level)[cut.skin.faces].max(axis=1) < 1e-6)
