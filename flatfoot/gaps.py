@@ -15,7 +15,7 @@ import numpy as np
 import scipy.sparse as sp
 import trimesh
 
-from . import proximity
+from . import intersect, proximity
 
 
 def _smoother(mesh: trimesh.Trimesh) -> sp.csr_matrix:
@@ -29,14 +29,8 @@ def _smoother(mesh: trimesh.Trimesh) -> sp.csr_matrix:
 
 def _near_pairs(meshes: dict[str, trimesh.Trimesh], margin: float) -> list[tuple[str, str]]:
     names = list(meshes)
-    pairs = []
-    for i, a in enumerate(names):
-        lo_a, hi_a = meshes[a].bounds
-        for b in names[i + 1:]:
-            lo_b, hi_b = meshes[b].bounds
-            if np.all(lo_a - margin <= hi_b) and np.all(lo_b - margin <= hi_a):
-                pairs.append((a, b))
-    return pairs
+    return [(a, b) for i, a in enumerate(names) for b in names[i + 1:]
+            if intersect.boxes_overlap(meshes[a], meshes[b], margin)]
 
 
 @dataclass

@@ -164,7 +164,7 @@ def _projection(factor: solvers.Factor, linear: LinearConstraints, free: np.ndar
     return Projection(A_f, A_c, Y, np.linalg.inv(0.5 * (Q + Q.T)))
 
 
-def _project_contact(lin: Projection, Zt: np.ndarray | None, W: np.ndarray, P: sp.csr_matrix, factor, keep: bool):
+def _project_contact(lin: Projection, Zt: np.ndarray | None, W: np.ndarray, P: sp.csr_matrix):
     """Contact flexibility under the general constraints: Z̃ = (I − Y Q⁻¹ A_fᵀ) Z, W̃ = P Z̃."""
     if Zt is None:
         raise ValueError("general constraints with contact need the flexibility Z kept in memory")
@@ -214,7 +214,7 @@ def make_stepper(model: Model, h: float, backend: str | None = None, max_Z_bytes
         P = _normal_selection(model, free)
         W, Zt = flexibility(factor, P, keep_Z=lin is not None or len(free) * P.shape[0] * 8 <= max_Z_bytes)
         if lin is not None:
-            Zt, W = _project_contact(lin, Zt, W, P, factor, True)
+            Zt, W = _project_contact(lin, Zt, W, P)
     t2 = time.perf_counter()
     return Stepper(model, h, factor, free, S[free][:, c].tocsr(), S[c].tocsr(), P, Zt, W,
                    {"factorisation_s": t1 - t0, "flexibility_s": t2 - t1, "flexibility_solve_s": factor.solve_s}, lin)
@@ -382,7 +382,7 @@ def static_equilibrium(model: Model, backend: str | None = None) -> State:
         P = _normal_selection(model, free)
         G, Zt = flexibility(factor, P, keep_Z=True)
         if lin is not None:
-            Zt, G = _project_contact(lin, Zt, G, P, factor, True)
+            Zt, G = _project_contact(lin, Zt, G, P)
         k, F = model.contact.k_N_per_m, model.ground.force_N
         x0 = model.nodes[model.contact.nodes] @ model.ground.normal + P @ u0
         active = x0 <= x0.min() + 1e-3

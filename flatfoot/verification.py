@@ -9,7 +9,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from . import assembly, constraints, contact, integrate, solvers
-from .materials import Material, lame
+from .materials import Material, lame, load_materials
 from .reference_meshes import RefMesh, box_mesh
 
 
@@ -160,7 +160,7 @@ def csm_decay(omega: float = 1000.0, dt: float = 1e-5, t_end: float = 0.008, off
     Returns times, the normalised error history and the max deviation from the analytic curve.
     """
     mesh = box_mesh((0.02, 0.02, 0.02), (3, 3, 3), "soft_tissue")
-    mat = {"soft_tissue": Material("soft_tissue", 1000.0, 2.49e6, 100.0, 0.49)}
+    mat = {"soft_tissue": load_materials()["soft_tissue"]}
     P = assembly.assemble_partial(mesh.nodes, mesh.tets, mesh.material, mesh.names)
     top = np.flatnonzero(np.isclose(mesh.nodes[:, 2], 0.02))
     cons = constraints.fixed_nodes(top, omega)
@@ -181,7 +181,7 @@ def block_on_ground(force_N: float = 20.0, cells: int = 6, dt: float = 1e-4, t_e
     Returns the end-state force balance error (%) of the dynamic run, its distance to the static
     solution and the history.
     """
-    mat = {"soft_tissue": Material("soft_tissue", 1000.0, 2.49e6, 100.0, 0.49)}
+    mat = {"soft_tissue": load_materials()["soft_tissue"]}
     mesh = box_mesh((0.02, 0.02, 0.02), (cells, cells, cells), "soft_tissue")
     P = assembly.assemble_partial(mesh.nodes, mesh.tets, mesh.material, mesh.names)
     z = mesh.nodes[:, 2]
@@ -204,8 +204,8 @@ def block_on_ground(force_N: float = 20.0, cells: int = 6, dt: float = 1e-4, t_e
 
 def free_vibration(damped: bool = True, dt: float = 1e-4, t_end: float = 0.05) -> dict:
     """A cantilevered soft block released from a bent shape, no loads: energy history (J)."""
-    c = 100.0 if damped else 0.0
-    mat = {"soft_tissue": Material("soft_tissue", 1000.0, 2.49e6, c, 0.49)}
+    tissue = load_materials()["soft_tissue"]
+    mat = {"soft_tissue": tissue if damped else tissue.scaled(viscosity=0.0)}
     mesh = box_mesh((0.04, 0.01, 0.01), (8, 2, 2), "soft_tissue")
     P = assembly.assemble_partial(mesh.nodes, mesh.tets, mesh.material, mesh.names)
     cons = constraints.fixed_nodes(np.flatnonzero(np.isclose(mesh.nodes[:, 0], 0.0)))
