@@ -68,10 +68,10 @@ class ShankCut:
 
 
 def cap_overlap_mm2(cut: "ShankCut") -> float:
-    """How badly the envelope's flat top fails to tile the skin's cross-section once (mm²; 0 when exact).
+    """How badly the envelope's flat top fails to tile its cross-section once (mm²; 0 when exact).
 
-    Sum of the on-plane triangles' areas minus the area of their union (overlaps), plus the difference
-    between that union and the area inside the outline (gaps).
+    Sum of the on-plane triangles' areas minus the area of their union (overlaps), plus the area of the
+    holes inside that union (gaps: the bone caps are part of the tiling, so a correct top has none).
     """
     from shapely.geometry import Polygon  # noqa: PLC0415
     from shapely.ops import unary_union  # noqa: PLC0415
@@ -79,14 +79,45 @@ def cap_overlap_mm2(cut: "ShankCut") -> float:
     env, up = cut.skin, cut.plane_normal
     level = cut.plane_point @ up
     faces = env.faces[_cap_faces(env, up, level)]
-    e1 = np.cross(up, [1.0, 0, 0]) if abs(up[0]) < 0.9 else np.cross(up, [0, 1.0, 0])
-    e1 /= np.linalg.norm(e1)
-    e2 = np.cross(up, e1)
+    e1, e2 = _plane_basis(up)
     uv = np.c_[env.vertices @ e1, env.vertices @ e2]
     tris = [Polygon(uv[f]) for f in faces]
     union = unary_union(tris)
-    outline = Polygon(uv[max(boundary_loops(faces), key=len)])
-    return float(sum(t.area for t in tris) - union.area + abs(outline.area - union.area))
+    holes = sum(Polygon(ring).area for part in getattr(union, "geoms", [union]) for ring in part.interiors)
+    return float(sum(t.area for t in tris) - union.area + holes)
+
+
+def _plane_basis(up: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    e1 = np.cross(up, [1.0, 0, 0]) if abs(up[0]) < 0.9 else np.cross(up, [0, 1.0, 0])
+    e1 /= np.linalg.norm(e1)
+    return e1, np.cross(up, e1)
+
+
+def _restore_dropped_vertices(tri: np.ndarray, uv: np.ndarray, tol: float = 1e-9) -> np.ndarray:
+    """Put back the outline vertices an ear-clipping triangulation skipped.
+
+    Ear clipping drops a vertex lying on the straight line between its neighbours (a zero-area ear), so
+    the triangle edge spanning it would not conform to the outline. Each such vertex is inserted by
+    splitting the triangle whose edge it lies on.
+    """
+    tri = [tuple(t) for t in tri]
+    for v in sorted(set(range(len(uv))) - {i for t in tri for i in t}):
+        p = uv[v]
+        for k, t in enumerate(tri):
+            for j in range(3):
+                a, b, c = t[j], t[(j + 1) % 3], t[(j + 2) % 3]
+                ab = uv[b] - uv[a]
+                s = (p - uv[a]) @ ab / (ab @ ab)
+                if 0 < s < 1 and np.linalg.norm(uv[a] + s * ab - p) < tol * max(1.0, np.linalg.norm(ab)):
+                    tri[k:k + 1] = [(a, v, c), (v, b, c)]
+                    break
+            else:
+                continue
+            break
+        else:
+            raise SurfaceError(f"shank cut: the skin cap's triangulation left out outline vertex {v}, which lies on "
+                               "no triangle edge; move the cut height")
+    return np.array(tri, dtype=np.int64).reshape(-1, 3)
 
 
 def _cap_faces(mesh: trimesh.Trimesh, normal: np.ndarray, level: float, tol: float = 1e-6) -> np.ndarray:
@@ -137,6 +168,8 @@ def cut_shank(tibia: trimesh.Trimesh, fibula: trimesh.Trimesh, skin: trimesh.Tri
     uv = np.c_[(pts - point) @ e1, (pts - point) @ e2]
     ends = np.cumsum([len(r) for r in rings]).astype(np.uint32)
     tri = np.asarray(mapbox_earcut.triangulate_float64(uv, ends), dtype=np.int64).reshape(-1, 3)
+    if len(tri):
+        tri = _restore_dropped_vertices(tri, uv)
     if len(tri) == 0:
         raise SurfaceError("shank cut: the skin cap could not be triangulated (the bone outlines must lie inside "
                            "the skin outline)")

@@ -170,3 +170,24 @@ def test_cap_tiling_check_sees_an_overlap(phantom):
     doubled = trimesh.Trimesh(cut.skin.vertices, np.vstack([cut.skin.faces, cut.skin.faces[on[:1]]]), process=False)
     cut.skin = doubled
     assert shank.cap_overlap_mm2(cut) == pytest.approx(doubled.area_faces[on[0]], rel=1e-6)
+
+
+@pytest.mark.parametrize("height", [100.0, 104.0, 108.0, 110.0, 112.0, 115.0])
+def test_shank_cut_closes_and_tiles_at_any_height(phantom, height):
+    """108 and 110 mm used to leave a hole: ear clipping skipped a vertex on a straight run of the outline."""
+    from flatfoot import frame, shank
+
+    axes = frame.foot_axes(phantom.bones)
+    cut = shank.cut_shank(phantom.bones["tibia"], phantom.bones["fibula"], phantom.skin, axes, height)
+    assert cut.skin.is_watertight and cut.tibia.is_watertight and cut.fibula.is_watertight
+    assert abs(shank.cap_overlap_mm2(cut)) < 1e-6
+
+
+def test_restore_dropped_vertices_splits_the_spanning_triangle():
+    from flatfoot import shank
+
+    uv = np.array([[0.0, 0], [1, 0], [2, 0], [2, 1], [0, 1]])  # vertex 1 lies on the edge 0–2
+    tri = shank._restore_dropped_vertices(np.array([[0, 2, 3], [0, 3, 4]]), uv)
+    assert len(tri) == 3 and set(tri.ravel()) == set(range(5))
+    area = sum(abs(np.cross(uv[b] - uv[a], uv[c] - uv[a])) / 2 for a, b, c in tri)
+    assert area == pytest.approx(2.0)
