@@ -201,21 +201,12 @@ def ensure_clearance(skin: trimesh.Trimesh, bones: dict[str, trimesh.Trimesh], c
     return out, {"min_clearance_before_mm": start, "min_clearance_after_mm": end, "moved_skin_vertices": moved}
 
 
-def _grid_sdf(mesh: trimesh.Trimesh, origin: np.ndarray, spacing: float, dims: np.ndarray,
-              sample_mm: float, cap_mm: float) -> np.ndarray:
-    """Signed distance (negative inside) on a grid: side by column parity, size by nearest surface sample.
-
-    Only the triangles near the grid box are sampled, every ``sample_mm`` (size error below about
-    half of that); distances beyond ``cap_mm`` are reported as ``cap_mm``.
-    """
+def _surface_tree(mesh: trimesh.Trimesh, lo: np.ndarray, hi: np.ndarray, sample_mm: float):
+    """KD-tree of points sampled every ``sample_mm`` on the triangles near the box [lo, hi]."""
     from scipy.spatial import cKDTree  # noqa: PLC0415
 
-    inside = proximity.grid_inside(mesh, origin, spacing, dims)
-    lo, hi = origin - 2 * spacing, origin + spacing * (np.asarray(dims) - 1) + 2 * spacing
     centres = mesh.triangles_center
-    near = np.all((centres >= lo - 5) & (centres <= hi + 5), axis=1)
-    sub = trimesh.Trimesh(mesh.vertices, mesh.faces[near], process=False)
-    tri = sub.triangles
+    tri = mesh.triangles[np.all((centres >= lo - 5) & (centres <= hi + 5), axis=1)]
     per_tri = np.clip(np.ceil(np.linalg.norm(tri - np.roll(tri, 1, axis=1), axis=2).max(axis=1) / sample_mm), 1, 24)
     chunks = []
     for k in np.unique(per_tri).astype(int):  # a barycentric lattice fine enough for each triangle
@@ -223,13 +214,53 @@ def _grid_sdf(mesh: trimesh.Trimesh, origin: np.ndarray, spacing: float, dims: n
         keep = i + j <= k
         w = np.c_[i[keep], j[keep], k - i[keep] - j[keep]] / k
         chunks.append(np.einsum("pk,fkd->fpd", w, tri[per_tri == k]).reshape(-1, 3))
-    samples = np.vstack(chunks)
+    return cKDTree(np.vstack(chunks))
+
+
+def _distance(tree, points: np.ndarray, cap_mm: float) -> np.ndarray:
+    dist, _ = tree.query(points, distance_upper_bound=cap_mm, workers=-1)
+    return np.minimum(dist, cap_mm)
+
+
+def _pair_fields(a: trimesh.Trimesh, b: trimesh.Trimesh, origin: np.ndarray, spacing: float, dims: np.ndarray,
+                 gap_mm: float, coarse: int = 4) -> tuple[np.ndarray, np.ndarray]:
+    """Signed distances d_a, d_b (negative inside; grid indexed [x, y, z]) accurate where carving needs them.
+
+    Side: exact column parity (:func:`proximity.grid_inside`). Size: nearest point of a surface sampled
+    every ``spacing`` (error below about half of that), capped far from the surface. Narrow band: the
+    sizes are first computed on every ``coarse``-th grid point; a fine point takes its nearest coarse
+    point's values unless it lies within reach of a bone (d < L + 0.5 mm) where the carving field
+    g − (d_b − d_a) of that bone is within 2L + 2·spacing of zero, L being the farthest a fine point is
+    from its coarse point. Both distances are 1-Lipschitz, so outside the band the coarse values give
+    each carving field its correct sign wherever it matters (inside or within 0.5 mm of the bone), and
+    the zero set is located by exact values only. Capping only lowers a carving field where the other
+    bone is far, so the cap is set high enough that such points fall outside the band.
+    """
+    lo, hi = origin, origin + spacing * (np.asarray(dims) - 1)
     axes = [origin[i] + spacing * np.arange(dims[i]) for i in range(3)]
-    X, Y, Z = np.meshgrid(*axes, indexing="ij")
-    dist, _ = cKDTree(samples).query(np.c_[X.ravel(), Y.ravel(), Z.ravel()], distance_upper_bound=cap_mm,
-                                     workers=-1)
-    dist = np.minimum(dist, cap_mm)
-    return np.where(inside.ravel(), -dist, dist).reshape(inside.shape)
+    P = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1)
+    near = [np.rint(np.arange(n) / coarse).astype(int) * coarse for n in dims]
+    near = [np.minimum(c, (n - 1) // coarse * coarse) for c, n in zip(near, dims)]
+    reach = np.sqrt(sum((np.arange(n) - c).max() ** 2 for c, n in zip(near, dims))) * spacing
+    band = 2 * reach + 2 * spacing
+    cap_mm = gap_mm + band + reach + 0.5
+    fields, trees, insides = [], [], []
+    for mesh in (a, b):
+        inside = proximity.grid_inside(mesh, origin, spacing, dims)
+        tree = _surface_tree(mesh, lo - 2 * spacing, hi + 2 * spacing, spacing)
+        sub = P[::coarse, ::coarse, ::coarse]
+        d = _distance(tree, sub.reshape(-1, 3), cap_mm).reshape(sub.shape[:3])
+        d = np.where(inside[::coarse, ::coarse, ::coarse], -d, d)
+        fields.append(d[np.ix_(*(c // coarse for c in near))])
+        trees.append(tree)
+        insides.append(inside)
+    da, db = fields
+    need = (((da < reach + 0.5) & (np.abs(gap_mm - (db - da)) < band))
+            | ((db < reach + 0.5) & (np.abs(gap_mm - (da - db)) < band)))
+    for d, tree, inside in zip(fields, trees, insides):
+        exact = _distance(tree, P[need], cap_mm)
+        d[need] = np.where(inside[need], -exact, exact)
+    return da, db
 
 
 def _closed_level_set(field: np.ndarray, origin: np.ndarray, spacing: float) -> trimesh.Trimesh | None:
@@ -272,9 +303,7 @@ def carve_pair(a: trimesh.Trimesh, b: trimesh.Trimesh, gap_mm: float, spacing_mm
     pts = np.vstack([pa, pb])
     origin = pts.min(axis=0) - pad_mm
     dims = np.ceil((pts.max(axis=0) + pad_mm - origin) / spacing_mm).astype(int) + 1
-    cap = gap_mm + 1.5  # farther than this, capped distances still put every point on the right side of f = g
-    da = _grid_sdf(a, origin, spacing_mm, dims, spacing_mm, cap)
-    db = _grid_sdf(b, origin, spacing_mm, dims, spacing_mm, cap)
+    da, db = _pair_fields(a, b, origin, spacing_mm, dims, gap_mm)
     out = []
     for mesh, field in ((a, gap_mm - (db - da)), (b, gap_mm - (da - db))):
         cutter = _closed_level_set(field, origin, spacing_mm)
