@@ -88,3 +88,51 @@ def repair_surface(mesh: trimesh.Trimesh, where: str | Path, closed: bool = True
         if (counts > 2).any():
             raise SurfaceError(f"{where}: {int((counts > 2).sum())} non-manifold edges (shared by more than two faces)")
     return m, rep
+
+
+def self_intersecting_faces(mesh: trimesh.Trimesh) -> np.ndarray:
+    """Indices of the faces that cross another face of the same surface (VCG's exact triangle test)."""
+    import pymeshlab  # noqa: PLC0415
+
+    ms = pymeshlab.MeshSet()
+    ms.add_mesh(pymeshlab.Mesh(np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces, dtype=np.int32)))
+    ms.compute_selection_by_self_intersections_per_face()
+    return np.flatnonzero(ms.current_mesh().face_selection_array())
+
+
+def remove_self_intersections(mesh: trimesh.Trimesh, where: str | Path, max_rounds: int = 4,
+                              ring: int = 1) -> tuple[trimesh.Trimesh, int]:
+    """Cut out the faces that cross each other (with ``ring`` rings of neighbours) and re-close the holes.
+
+    A round deletes the crossing faces and their neighbours and fills each hole with a fan of new
+    triangles (pymeshlab's hole closing, which refuses fills that would self-intersect); rounds repeat
+    until nothing crosses. Returns the surface and the number of crossing faces found at the start.
+    Raises :class:`SurfaceError` when the surface still self-intersects or cannot be re-closed.
+    """
+    import pymeshlab  # noqa: PLC0415
+
+    bad = self_intersecting_faces(mesh)
+    found = len(bad)
+    m = mesh
+    for _ in range(max_rounds):
+        if not len(bad):
+            break
+        ms = pymeshlab.MeshSet()
+        ms.add_mesh(pymeshlab.Mesh(np.asarray(m.vertices, dtype=np.float64), np.asarray(m.faces, dtype=np.int32)))
+        ms.compute_selection_by_self_intersections_per_face()
+        for _ in range(ring):
+            ms.apply_selection_dilatation()
+        ms.meshing_remove_selected_faces()
+        ms.meshing_remove_unreferenced_vertices()
+        ms.meshing_close_holes(maxholesize=10_000, selfintersection=False)
+        cur = ms.current_mesh()
+        m = trimesh.Trimesh(cur.vertex_matrix(), cur.face_matrix(), process=False)
+        m.merge_vertices()
+        if not m.is_watertight:
+            raise SurfaceError(f"{where}: removing {found} self-intersecting faces left holes that cannot be closed")
+        if m.volume < 0:
+            m.invert()
+        bad = self_intersecting_faces(m)
+    if len(bad):
+        raise SurfaceError(f"{where}: {len(bad)} faces still cross each other after {max_rounds} rounds of repair")
+    return m, found

@@ -52,3 +52,33 @@ def node_budget(meshes: dict[str, trimesh.Trimesh], total_vertices: int, min_ver
     area = {n: m.area * weights.get(n, 1.0) for n, m in meshes.items()}
     total_area = sum(area.values())
     return {n: max(min_vertices, int(round(total_vertices * a / total_area))) for n, a in area.items()}
+
+
+def decimate_within(meshes: dict[str, trimesh.Trimesh], budget: dict[str, int], max_hausdorff_mm: float,
+                    donor: str | None = None, grow: float = 1.3, max_rounds: int = 4,
+                    accept=None) -> tuple[dict[str, trimesh.Trimesh], dict[str, int], dict[str, float]]:
+    """:func:`decimate` every surface to its budget, then re-decimate each surface whose Hausdorff distance
+    exceeds ``max_hausdorff_mm`` (or that ``accept(name, mesh)`` rejects) with ``grow`` × more nodes, up
+    to ``max_rounds`` times. The extra nodes are taken from ``donor`` (the smooth skin) so the total
+    stays on budget. Returns the surfaces, the final per-surface budgets and Hausdorff distances (mm).
+    """
+    budget = dict(budget)
+    out = {n: decimate(m, budget[n]) for n, m in meshes.items()}
+    dist = {n: hausdorff_mm(meshes[n], out[n]) for n in meshes}
+    for _ in range(max_rounds):
+        redo = [n for n in meshes if n != donor and len(out[n].vertices) < len(meshes[n].vertices)
+                and (dist[n] > max_hausdorff_mm or (accept is not None and not accept(n, out[n])))]
+        if not redo:
+            break
+        extra = 0
+        for n in redo:
+            new = int(round(budget[n] * grow))
+            extra += new - budget[n]
+            budget[n] = new
+            out[n] = decimate(meshes[n], new)
+            dist[n] = hausdorff_mm(meshes[n], out[n])
+        if donor is not None and extra:
+            budget[donor] = max(60, budget[donor] - extra)
+            out[donor] = decimate(meshes[donor], budget[donor])
+            dist[donor] = hausdorff_mm(meshes[donor], out[donor])
+    return out, budget, dist

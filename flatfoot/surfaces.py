@@ -18,7 +18,7 @@ import numpy as np
 import pandas as pd
 import trimesh
 
-from . import booleans, frame, gaps, intersect, proximity, segments, shank, simplify
+from . import booleans, frame, gaps, intersect, proximity, repair, segments, shank, simplify
 from .patient import Patient
 from .repair import SurfaceError, repair_surface
 
@@ -31,6 +31,7 @@ class SurfaceParams:
     keep_phalanges_separate: bool = False
     trim_margin_mm: float = 15.0  #: shank kept above the cut until the final cut
     skin_node_weight: float = 0.4  #: skin node density relative to the bones' (it is smoother)
+    max_hausdorff_mm: float = 1.0  #: a surface simplified farther than this from its source gets more nodes
 
 
 @dataclass
@@ -84,7 +85,9 @@ def prepare_surfaces(patient: Patient, params: SurfaceParams | None = None, verb
          t0, verbose)
     all_surf = dict(gapped, skin=cleared)
     budget = simplify.node_budget(all_surf, params.surface_node_budget, weights={"skin": params.skin_node_weight})
-    simple = {n: simplify.decimate(m, budget[n]) for n, m in all_surf.items()}
+    simple, budget, hausdorff = simplify.decimate_within(
+        all_surf, budget, params.max_hausdorff_mm, donor="skin",
+        accept=lambda n, m: len(repair.self_intersecting_faces(m)) == 0)
     _log(f"simplified to {sum(len(m.vertices) for m in simple.values())} nodes", t0, verbose)
     bones_s = {n: m for n, m in simple.items() if n != "skin"}
     bones_s, gap_rep2 = gaps.resolve_gaps(bones_s, params.min_gap_mm)
@@ -94,7 +97,6 @@ def prepare_surfaces(patient: Patient, params: SurfaceParams | None = None, verb
     cut = shank.cut_shank(bones_s["tibia"], bones_s["fibula"], skin_s, axes, height)
     bones_s["tibia"], bones_s["fibula"] = cut.tibia, cut.fibula
     _log(f"shank cut {height:.1f} mm above the sole", t0, verbose)
-    hausdorff = {n: simplify.hausdorff_mm(all_surf[n], simple[n]) for n in all_surf}
     neighbours = proximity.nearest_neighbours(bones_s, margin=5.0)
     shank_names = ("tibia", "fibula")
     # the cut tibia and fibula end on the skin's cap plane: clearance is a foot-bone property
