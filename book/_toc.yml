@@ -2,4 +2,5 @@ format: jb-book
 root: intro
 chapters:
   - file: executed/00_patient
+  - file: executed/01_surface_meshes
   - file: executed/04_fe_formulation

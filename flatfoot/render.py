@@ -54,7 +54,7 @@ def clip_below(mesh: trimesh.Trimesh, axes: FootAxes, height_mm: float) -> trime
 def render_surfaces(surfaces: dict[str, trimesh.Trimesh], colours: dict[str, tuple], path: str | Path,
                     axes: FootAxes, skin: trimesh.Trimesh | None = None, clip_above_mm: float | None = None,
                     views: tuple[str, ...] = ("medial", "dorsal", "plantar"), window_size=(1500, 560),
-                    title: str | None = None) -> Path:
+                    title: str | None = None, zoom: float = 1.3) -> Path:
     """Render ``surfaces`` (and a translucent ``skin``) side by side from the named ``views`` to a PNG.
 
     Views are taken in the foot frame ``axes``: ``medial``/``lateral`` look along the medial axis,
@@ -80,7 +80,7 @@ def render_surfaces(surfaces: dict[str, trimesh.Trimesh], colours: dict[str, tup
         plotter.camera.position = centre + 1000.0 * look
         plotter.camera.up = vup
         plotter.reset_camera()
-        plotter.camera.zoom(1.3)
+        plotter.camera.zoom(zoom)
         plotter.add_text(f"{view} view", font_size=10)
     if title:
         plotter.subplot(0, 0)
@@ -88,4 +88,50 @@ def render_surfaces(surfaces: dict[str, trimesh.Trimesh], colours: dict[str, tup
     with atomic.atomic_path(path) as tmp:
         plotter.screenshot(str(tmp))
     plotter.close()
+    return Path(path)
+
+
+def joint_section(before: tuple[trimesh.Trimesh, trimesh.Trimesh], after: tuple[trimesh.Trimesh, trimesh.Trimesh],
+                  names: tuple[str, str], axes: FootAxes, path: str | Path, half_width_mm: float = 18.0,
+                  title: str | None = None) -> Path:
+    """Cross-section of two neighbouring bones before and after gap resolution (matplotlib PNG).
+
+    The section plane passes through the deepest point of their contact and contains the line between
+    their centroids and the foot's up axis, so the joint space is cut across.
+    """
+    import matplotlib.pyplot as plt  # noqa: PLC0415
+
+    from .proximity import signed_gap  # noqa: PLC0415
+
+    a0, b0 = before
+    depth = signed_gap(a0.vertices, b0)
+    point = a0.vertices[int(np.argmin(depth))]
+    across = b0.centroid - a0.centroid
+    normal = np.cross(across, axes.up)
+    normal /= np.linalg.norm(normal)
+    e1 = across - (across @ axes.up) * axes.up
+    e1 /= np.linalg.norm(e1)
+    fig, panels = plt.subplots(1, 2, figsize=(10, 4.6), sharex=True, sharey=True)
+    colours = ("tab:orange", "tab:blue")
+    for ax, (label, pair) in zip(panels, (("as segmented", before), ("gap resolved, simplified", after))):
+        for mesh, colour, name in zip(pair, colours, names):
+            lines = trimesh.intersections.mesh_plane(mesh, normal, point)
+            for seg in lines:
+                uv = np.c_[(seg - point) @ e1, (seg - point) @ axes.up]
+                ax.plot(uv[:, 0], uv[:, 1], color=colour, lw=1.4)
+            ax.plot([], [], color=colour, label=name.replace("_", " "))
+        ax.set_title(label)
+        ax.set_aspect("equal")
+        ax.set_xlim(-half_width_mm, half_width_mm)
+        ax.set_ylim(-half_width_mm * 0.75, half_width_mm * 0.75)
+        ax.set_xlabel("across the joint (mm)")
+        ax.grid(alpha=0.3)
+    panels[0].set_ylabel("up (mm)")
+    panels[0].legend(loc="lower left", fontsize=8)
+    if title:
+        fig.text(0.01, 0.01, title, fontsize=6, color="0.4")
+    fig.tight_layout()
+    with atomic.atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=130, format="png")
+    plt.close(fig)
     return Path(path)

@@ -30,6 +30,22 @@ def decimate(mesh: trimesh.Trimesh, target_vertices: int) -> trimesh.Trimesh:
     return out
 
 
+def restore_volume(mesh: trimesh.Trimesh, volume: float, rounds: int = 3) -> trimesh.Trimesh:
+    """Offset a closed surface along its vertex normals by the uniform distance that gives it ``volume``.
+
+    Quadric edge collapse replaces curved patches by chords, so a simplified convex bone encloses less
+    than its source (up to 10 % for a 60-node toe). A uniform normal offset δ ≈ ΔV / area undoes that
+    bias without changing the shape; a few rounds absorb the curvature term.
+    """
+    out = mesh.copy()
+    for _ in range(rounds):
+        delta = (volume - out.volume) / out.area
+        if abs(delta) < 1e-9:
+            break
+        out = trimesh.Trimesh(out.vertices + delta * out.vertex_normals, out.faces, process=False)
+    return out
+
+
 def hausdorff_mm(a: trimesh.Trimesh, b: trimesh.Trimesh) -> float:
     """Symmetric Hausdorff distance between two surfaces (mm), sampled on vertices, edges and faces."""
     ms = pymeshlab.MeshSet()
@@ -47,11 +63,21 @@ def node_budget(meshes: dict[str, trimesh.Trimesh], total_vertices: int, min_ver
     """Split a total surface-node budget over the surfaces in proportion to weighted area (≥ ``min_vertices``).
 
     ``weights`` lowers the node density of smooth surfaces (the skin) in favour of the curved bones.
+    Surfaces whose share falls below ``min_vertices`` get the minimum and the others share the rest,
+    so the total stays on budget.
     """
     weights = weights or {}
     area = {n: m.area * weights.get(n, 1.0) for n, m in meshes.items()}
-    total_area = sum(area.values())
-    return {n: max(min_vertices, int(round(total_vertices * a / total_area))) for n, a in area.items()}
+    floor: set[str] = set()
+    while True:
+        left = total_vertices - min_vertices * len(floor)
+        free_area = sum(a for n, a in area.items() if n not in floor)
+        share = {n: left * a / free_area for n, a in area.items() if n not in floor}
+        low = {n for n, v in share.items() if v < min_vertices}
+        if not low:
+            break
+        floor |= low
+    return {n: min_vertices if n in floor else int(round(share[n])) for n in area}
 
 
 def decimate_within(meshes: dict[str, trimesh.Trimesh], budget: dict[str, int], max_hausdorff_mm: float,
@@ -60,10 +86,16 @@ def decimate_within(meshes: dict[str, trimesh.Trimesh], budget: dict[str, int], 
     """:func:`decimate` every surface to its budget, then re-decimate each surface whose Hausdorff distance
     exceeds ``max_hausdorff_mm`` (or that ``accept(name, mesh)`` rejects) with ``grow`` × more nodes, up
     to ``max_rounds`` times. The extra nodes are taken from ``donor`` (the smooth skin) so the total
-    stays on budget. Returns the surfaces, the final per-surface budgets and Hausdorff distances (mm).
+    stays on budget. Closed surfaces keep their volume (:func:`restore_volume`). Returns the surfaces, the final per-surface budgets and Hausdorff distances (mm).
     """
     budget = dict(budget)
-    out = {n: decimate(m, budget[n]) for n, m in meshes.items()}
+
+    def simplified(mesh, target):  # closed surfaces keep their volume (see restore_volume)
+        out = decimate(mesh, target)
+        return restore_volume(out, mesh.volume) if mesh.is_watertight and len(out.vertices) < len(mesh.vertices) \
+            else out
+
+    out = {n: simplified(m, budget[n]) for n, m in meshes.items()}
     dist = {n: hausdorff_mm(meshes[n], out[n]) for n in meshes}
     for _ in range(max_rounds):
         redo = [n for n in meshes if n != donor and len(out[n].vertices) < len(meshes[n].vertices)
@@ -75,10 +107,11 @@ def decimate_within(meshes: dict[str, trimesh.Trimesh], budget: dict[str, int], 
             new = int(round(budget[n] * grow))
             extra += new - budget[n]
             budget[n] = new
-            out[n] = decimate(meshes[n], new)
+            out[n] = simplified(meshes[n], new)
             dist[n] = hausdorff_mm(meshes[n], out[n])
         if donor is not None and extra:
             budget[donor] = max(60, budget[donor] - extra)
-            out[donor] = decimate(meshes[donor], budget[donor])
+            out[donor] = simplified(meshes[donor], budget[donor])
             dist[donor] = hausdorff_mm(meshes[donor], out[donor])
     return out, budget, dist
+

@@ -32,6 +32,7 @@ class SurfaceParams:
     trim_margin_mm: float = 15.0  #: shank kept above the cut until the final cut
     skin_node_weight: float = 0.4  #: skin node density relative to the bones' (it is smoother)
     max_hausdorff_mm: float = 1.0  #: a surface simplified farther than this from its source gets more nodes
+    carve_margin_mm: float = 0.05  #: carve this much wider than the gap (the vertex step closes the rest)
 
 
 @dataclass
@@ -43,6 +44,7 @@ class PreparedSurfaces:
     table: pd.DataFrame
     summary: dict
     gap_resolved: dict[str, trimesh.Trimesh] = field(repr=False, default_factory=dict)
+    segmented: dict[str, trimesh.Trimesh] = field(repr=False, default_factory=dict)  #: repaired, before gaps
 
 
 def _log(msg: str, t0: float, verbose: bool) -> None:
@@ -78,7 +80,7 @@ def prepare_surfaces(patient: Patient, params: SurfaceParams | None = None, verb
                                                           * axes.up, cap=False)
     trimmed_skin.merge_vertices()
     before_nodes = sum(len(m.vertices) for m in segs.values()) + len(trimmed_skin.vertices)
-    gapped, gap_rep = gaps.carve_gaps(segs, params.min_gap_mm)
+    gapped, gap_rep = gaps.carve_gaps(segs, params.min_gap_mm, margin_mm=params.carve_margin_mm)
     _log(f"joint gaps: {gap_rep.min_gap_before_mm:.2f} → {gap_rep.min_gap_after_mm:.2f} mm", t0, verbose)
     cleared, clear_rep = gaps.ensure_clearance(trimmed_skin, gapped, params.min_skin_clearance_mm)
     _log(f"skin clearance: {clear_rep['min_clearance_before_mm']:.2f} → {clear_rep['min_clearance_after_mm']:.2f} mm",
@@ -133,6 +135,8 @@ def prepare_surfaces(patient: Patient, params: SurfaceParams | None = None, verb
     foot_vol = {n: v for n, v in raw_volume.items() if n not in shank_names}
     summary_crossings = {f"{a}|{b}": k for (a, b), k in crossings.items()}
     total_change = (sum(abs(bones_s[n].volume) for n in foot_vol) / sum(foot_vol.values()) - 1) * 100
+    carve_change = (sum(abs(gapped[n].volume) for n in foot_vol) / sum(foot_vol.values()) - 1) * 100
+    overlap_pct = (1 - abs(booleans.union([segs[n] for n in foot_vol]).volume) / sum(foot_vol.values())) * 100
     summary = {
         "n_bone_segments": len([n for n in bones_s if n not in shank_names]),
         "surface_nodes_before": int(before_nodes),
@@ -143,6 +147,8 @@ def prepare_surfaces(patient: Patient, params: SurfaceParams | None = None, verb
         "max_hausdorff_mm": float(np.nanmax(table["hausdorff_mm"])),
         "max_volume_change_pct": float(np.nanmax(np.abs(table.loc[list(foot_vol), "volume_change_pct"]))),
         "total_bone_volume_change_pct": float(total_change),
+        "carving_volume_change_pct": float(carve_change),  #: of which opening the joint gaps
+        "raw_overlap_volume_pct": float(overlap_pct),  #: bone volume the raw segmentation counts twice
         "n_intersecting_faces": int(sum(crossings.values())),
         "cap_overlap_mm2": float(cap_overlap),
         "max_height_above_cut_mm": float(above_mm),
@@ -151,4 +157,62 @@ def prepare_surfaces(patient: Patient, params: SurfaceParams | None = None, verb
         "surface_time_s": time.perf_counter() - t0,
     }
     summary["intersections"] = ", ".join(f"{k} ({v})" for k, v in summary_crossings.items()) or "none"
-    return PreparedSurfaces(bones_s, cut.skin, cut, axes, table, summary, gapped)
+    return PreparedSurfaces(bones_s, cut.skin, cut, axes, table, summary, gapped, segs)
+
+
+def ground_block(axes: frame.FootAxes, skin: trimesh.Trimesh, margin_mm: float = 20.0,
+                 thickness_mm: float = 10.0) -> trimesh.Trimesh:
+    """The rigid ground block of Fig. 1b: a box under the footprint (``margin_mm`` around it) touching the sole."""
+    low = axes.heights(skin.vertices) < axes.heights(skin.vertices).min() + 40.0
+    s, m = axes.lengths(skin.vertices[low]), (skin.vertices[low] - axes.origin) @ axes.medial
+    sole = axes.heights(skin.vertices).min()
+    size = [np.ptp(s) + 2 * margin_mm, np.ptp(m) + 2 * margin_mm, thickness_mm]
+    centre = (axes.origin + (s.max() + s.min()) / 2 * axes.long + (m.max() + m.min()) / 2 * axes.medial
+              + (sole - thickness_mm / 2) * axes.up)
+    T = np.eye(4)
+    T[:3, :3] = np.c_[axes.long, axes.medial, axes.up]
+    T[:3, 3] = centre
+    return trimesh.creation.box(extents=size, transform=T)
+
+
+def save_prepared(prepared: PreparedSurfaces, folder) -> dict:
+    """Write the prepared surfaces (PLY, float64), the per-surface table and the cut plane to ``folder``."""
+    import json  # noqa: PLC0415
+    from pathlib import Path  # noqa: PLC0415
+
+    from . import atomic, surface_io  # noqa: PLC0415
+
+    folder = Path(folder)
+    paths = surface_io.write_surfaces(folder / "surfaces", dict(prepared.bones, skin=prepared.skin))
+    atomic.write_text(folder / "surfaces.csv", prepared.table.to_csv(float_format="%.6g"))
+    cut = prepared.cut
+    atomic.write_text(folder / "shank_cut.json", json.dumps({
+        "height_above_sole_mm": round(float(cut.height_above_sole_mm), 9),
+        "plane_point_mm": [round(float(x), 9) for x in cut.plane_point],
+        "plane_normal": [round(float(x), 12) for x in cut.plane_normal]}, indent=2) + "\n")
+    return paths
+
+
+def acceptance(prepared: PreparedSurfaces, params: SurfaceParams, max_total_volume_pct: float = 2.0,
+               max_bone_volume_pct: float = 10.0, budget_tolerance_pct: float = 5.0) -> pd.DataFrame:
+    """The issue's "done when" criteria for the surfaces, each with its value, limit and whether it is met."""
+    s = prepared.summary
+    budget_err = (s["surface_nodes_after"] / params.surface_node_budget - 1) * 100
+    rows = [
+        ("all surfaces closed and manifold", s["all_watertight"], "true", bool(s["all_watertight"])),
+        ("smallest gap between bones (mm)", s["min_bone_gap_mm"], f"≥ {params.min_gap_mm:g}",
+         s["min_bone_gap_mm"] >= params.min_gap_mm),
+        ("smallest bone-to-skin clearance (mm)", s["min_skin_clearance_mm"], f"≥ {params.min_skin_clearance_mm:g}",
+         s["min_skin_clearance_mm"] >= params.min_skin_clearance_mm),
+        ("intersecting faces (exact test)", s["n_intersecting_faces"], "0", s["n_intersecting_faces"] == 0),
+        ("shank cap overlap or gap (mm²)", s["cap_overlap_mm2"], "< 1e-6", abs(s["cap_overlap_mm2"]) < 1e-6),
+        ("largest Hausdorff distance of simplification (mm)", s["max_hausdorff_mm"], f"≤ {params.max_hausdorff_mm:g}",
+         s["max_hausdorff_mm"] <= params.max_hausdorff_mm),
+        ("total bone volume change (%)", s["total_bone_volume_change_pct"], f"within ±{max_total_volume_pct:g}",
+         abs(s["total_bone_volume_change_pct"]) <= max_total_volume_pct),
+        ("largest single-bone volume change (%)", s["max_volume_change_pct"], f"≤ {max_bone_volume_pct:g}",
+         s["max_volume_change_pct"] <= max_bone_volume_pct),
+        ("surface nodes vs budget (%)", budget_err, f"within ±{budget_tolerance_pct:g}",
+         abs(budget_err) <= budget_tolerance_pct),
+    ]
+    return pd.DataFrame(rows, columns=["criterion", "value", "limit", "met"]).set_index("criterion")

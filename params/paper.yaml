@@ -5,3 +5,8 @@ neighbour_margin_mm: 10.0   # bones farther apart than this are not reported as 
 fe_mesh_edge_mm: 5.0
 fe_mesh_max_volume_mm3: 35.0
 cantilever_levels: [1, 2, 4, 8]
+# 01_surface_meshes: joint space, soft tissue under the skin, and the surface-node budget for the paper's mesh size
+min_gap_mm: 1.0
+min_skin_clearance_mm: 1.0
+surface_node_budget: 9000
+keep_phalanges_separate: false

@@ -21,6 +21,9 @@ NOTEBOOKS = sorted(p.stem for p in (paths.ROOT / "notebooks").glob("[0-9][0-9]_*
 #: The summary.json keys each chapter must write (named in the issues; keep them stable).
 SUMMARY_KEYS = {
     "00_patient": {"n_bones", "n_surfaces", "all_inputs_watertight", "foot_length_mm", "body_mass_kg"},
+    "01_surface_meshes": {"n_bone_segments", "surface_nodes_before", "surface_nodes_after", "all_watertight",
+                          "min_bone_gap_mm", "min_skin_clearance_mm", "max_hausdorff_mm", "max_volume_change_pct",
+                          "envelope_generated"},
     "04_fe_formulation": {"K_vs_skfem_rel_diff", "patch_test_max_error", "bar_rel_error", "csm_decay_max_deviation",
                           "block_force_balance_error_pct", "assembly_s", "factorisation_s", "solve_step_s", "solver"},
 }
