@@ -16,15 +16,7 @@ import scipy.sparse as sp
 import trimesh
 
 from . import intersect, proximity
-
-
-def _smoother(mesh: trimesh.Trimesh) -> sp.csr_matrix:
-    """One step of umbrella smoothing, x ← ½ (x + mean of neighbours), as a sparse operator."""
-    e = mesh.edges_unique
-    n = len(mesh.vertices)
-    A = sp.coo_matrix((np.ones(2 * len(e)), (np.r_[e[:, 0], e[:, 1]], np.r_[e[:, 1], e[:, 0]])), shape=(n, n)).tocsr()
-    deg = np.asarray(A.sum(axis=1)).ravel()
-    return (0.5 * sp.identity(n) + 0.5 * sp.diags(1.0 / np.maximum(deg, 1)) @ A).tocsr()
+from .repair import umbrella_operator as _smoother
 
 
 def _near_pairs(meshes: dict[str, trimesh.Trimesh], margin: float) -> list[tuple[str, str]]:
@@ -290,8 +282,10 @@ def carve_pair(a: trimesh.Trimesh, b: trimesh.Trimesh, gap_mm: float, spacing_mm
     With signed distances d_a, d_b (negative inside), a keeps only {d_b − d_a ≥ g} and b only
     {d_a − d_b ≥ g}: each loses half of the overlap plus half of the gap, only where the two are too
     close, and the new faces lie g apart. The carved regions are the zero sets of g − (d_b − d_a) and
-    g − (d_a − d_b) on a local grid around the contact, removed with a robust boolean, so no fold or
-    self-intersection can appear.
+    g − (d_a − d_b) on a local grid around the contact, removed with a robust boolean (manifold3d), so
+    no fold can appear. The boolean may leave a few faces crossing each other along its seam (slivers
+    of < 0.001 mm² on two spheres, up to 0.25 mm² on the default foot's cuboid); simplification
+    collapses them, and the final surfaces are checked with an exact test.
     """
     from . import booleans  # noqa: PLC0415
 

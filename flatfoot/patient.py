@@ -49,6 +49,12 @@ from . import datasets
 LENGTH_UNITS_MM = {"mm": 1.0, "millimetre": 1.0, "millimeter": 1.0, "cm": 10.0, "m": 1000.0, "metre": 1000.0,
                    "meter": 1000.0, "in": 25.4, "inch": 25.4}
 MESH_SUFFIXES = {".stl", ".obj", ".ply", ".off"}
+#: Plausible heel-to-toe bone length of a human foot (mm), from a small child's to a very large adult's.
+FOOT_BONE_LENGTH_MM = (80.0, 400.0)
+
+
+class UnitWarning(UserWarning):
+    """The declared length unit contradicts the size of the foot; the surfaces were rescaled."""
 
 #: Allowed keys per table (None: any canonical bone name).
 SCHEMA = {
@@ -141,6 +147,29 @@ def _resolve(toml: Path, base: Path, key: str, value) -> Path:
     if not path.is_file():
         _fail(path, f"missing file (named by {key} in {toml}); check the name or the folder")
     return path
+
+
+def _foot_length(meshes: dict[str, trimesh.Trimesh]) -> float:
+    """Heel-to-toe extent of the foot bones along the calcaneus → forefoot direction (in the meshes' unit)."""
+    heel = meshes["calcaneus"].vertices.mean(axis=0)
+    fore = np.vstack([meshes[b].vertices for b in canon.METATARSALS if b in meshes]).mean(axis=0)
+    axis = (fore - heel) / np.linalg.norm(fore - heel)
+    pts = np.vstack([meshes[b].vertices for b in canon.FOOT_BONES if b in meshes]) @ axis
+    return float(pts.max() - pts.min())
+
+
+def _unit_mismatch(meshes, toml: Path, unit: str, scale: float) -> tuple[str, float] | None:
+    """(actual unit, extra factor) when the foot is implausibly sized in mm but plausible in another unit."""
+    lo, hi = FOOT_BONE_LENGTH_MM
+    length = _foot_length(meshes)
+    if lo <= length <= hi:
+        return None
+    for name in ("m", "cm", "in", "mm"):
+        factor = LENGTH_UNITS_MM[name] / scale
+        if name != unit and lo <= length * factor <= hi:
+            return name, factor
+    _fail(toml, f"the foot bones are {length:.4g} mm long heel to toe with [units] length = {unit!r}; no length unit "
+                f"makes that a foot ({lo:g}–{hi:g} mm); check the files' scale")
 
 
 def load_mesh(path: Path, what: str, scale_mm: float = 1.0, mirror: bool = False) -> trimesh.Trimesh:
@@ -258,4 +287,14 @@ def load_patient(folder: str | Path) -> Patient:
     notes = ["left foot mirrored to a right foot (x → −x)"] if mirror else []
     if scale != 1.0:
         notes.append(f"lengths converted from {unit} to mm (×{scale:g})")
+    fix = _unit_mismatch(meshes, toml, unit, scale)
+    if fix is not None:
+        actual, factor = fix
+        for m in [*meshes.values(), *([skin] if skin is not None else [])]:
+            m.apply_scale(factor)
+        msg = (f"{toml}: [units] length = {unit!r} gives a foot {_foot_length(meshes) / factor:.4g} mm long, which is "
+               f"impossible; the surfaces are in {actual} (foot {_foot_length(meshes):.0f} mm) and were rescaled ×{factor:g}. "
+               f"Set [units] length = \"{actual}\" to silence this warning")
+        warnings.warn(msg, UnitWarning, stacklevel=2)
+        notes.append(f"declared unit {unit!r} contradicted by the foot length; surfaces taken as {actual} (×{factor:g})")
     return Patient(toml, subject, meshes, bone_files, skin, skin_file, cut, pressure, unit, mirror, dataset, notes)

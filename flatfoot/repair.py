@@ -10,6 +10,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
+import scipy.sparse as sp
 import trimesh
 
 
@@ -136,3 +137,12 @@ def remove_self_intersections(mesh: trimesh.Trimesh, where: str | Path, max_roun
     if len(bad):
         raise SurfaceError(f"{where}: {len(bad)} faces still cross each other after {max_rounds} rounds of repair")
     return m, found
+
+
+def umbrella_operator(mesh: trimesh.Trimesh) -> sp.csr_matrix:
+    """One step of umbrella smoothing, x ← ½ (x + mean of neighbours), as a sparse operator."""
+    e = mesh.edges_unique
+    n = len(mesh.vertices)
+    A = sp.coo_matrix((np.ones(2 * len(e)), (np.r_[e[:, 0], e[:, 1]], np.r_[e[:, 1], e[:, 0]])), shape=(n, n)).tocsr()
+    deg = np.asarray(A.sum(axis=1)).ravel()
+    return (0.5 * sp.identity(n) + 0.5 * sp.diags(1.0 / np.maximum(deg, 1)) @ A).tocsr()

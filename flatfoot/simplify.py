@@ -82,36 +82,57 @@ def node_budget(meshes: dict[str, trimesh.Trimesh], total_vertices: int, min_ver
 
 def decimate_within(meshes: dict[str, trimesh.Trimesh], budget: dict[str, int], max_hausdorff_mm: float,
                     donor: str | None = None, grow: float = 1.3, max_rounds: int = 4,
-                    accept=None) -> tuple[dict[str, trimesh.Trimesh], dict[str, int], dict[str, float]]:
-    """:func:`decimate` every surface to its budget, then re-decimate each surface whose Hausdorff distance
-    exceeds ``max_hausdorff_mm`` (or that ``accept(name, mesh)`` rejects) with ``grow`` × more nodes, up
-    to ``max_rounds`` times. The extra nodes are taken from ``donor`` (the smooth skin) so the total
-    stays on budget. Closed surfaces keep their volume (:func:`restore_volume`). Returns the surfaces, the final per-surface budgets and Hausdorff distances (mm).
+                    fix=None) -> tuple[dict[str, trimesh.Trimesh], dict[str, int], dict[str, float]]:
+    """:func:`decimate` every surface to its budget, then give more nodes to the surfaces that need them.
+
+    ``fix(name, mesh)`` returns the simplified surface made usable (e.g. with self-intersections cut out
+    and re-closed) or None when it cannot be; such a surface is redone with ``grow``
+    × more nodes, and so is one farther than ``max_hausdorff_mm`` from its source — the latter only while
+    the ``donor`` surface (the smooth skin), which gives up the extra nodes so the total stays on budget,
+    itself stays within ``max_hausdorff_mm``. Up to ``max_rounds`` rounds. Closed surfaces keep their
+    volume (:func:`restore_volume`). Returns the surfaces, the per-surface budgets and the Hausdorff
+    distances (mm).
     """
     budget = dict(budget)
 
-    def simplified(mesh, target):  # closed surfaces keep their volume (see restore_volume)
+    def simplified(name, target):  # closed surfaces keep their volume (see restore_volume)
+        mesh = meshes[name]
         out = decimate(mesh, target)
-        return restore_volume(out, mesh.volume) if mesh.is_watertight and len(out.vertices) < len(mesh.vertices) \
-            else out
+        if mesh.is_watertight and len(out.vertices) < len(mesh.vertices):
+            out = restore_volume(out, mesh.volume)
+        if fix is not None:
+            fixed = fix(name, out)
+            return (out, False) if fixed is None else (fixed, True)
+        return out, True
 
-    out = {n: simplified(m, budget[n]) for n, m in meshes.items()}
+    out, usable = {}, {}
+    for n in meshes:
+        out[n], usable[n] = simplified(n, budget[n])
     dist = {n: hausdorff_mm(meshes[n], out[n]) for n in meshes}
     for _ in range(max_rounds):
-        redo = [n for n in meshes if n != donor and len(out[n].vertices) < len(meshes[n].vertices)
-                and (dist[n] > max_hausdorff_mm or (accept is not None and not accept(n, out[n])))]
-        if not redo:
+        can_grow = [n for n in meshes if n != donor and len(out[n].vertices) < len(meshes[n].vertices)]
+        must = [n for n in can_grow if not usable[n]]
+        coarse = [n for n in can_grow if n not in must and dist[n] > max_hausdorff_mm]
+        donated = None
+        for redo in (must + coarse, must):
+            if not redo:
+                continue
+            extra = sum(int(round(budget[n] * grow)) - budget[n] for n in redo)
+            if donor is None:
+                donated = (redo, None)
+                break
+            trial, _ = simplified(donor, max(60, budget[donor] - extra))
+            trial_dist = hausdorff_mm(meshes[donor], trial)
+            if trial_dist <= max_hausdorff_mm or redo == must:
+                donated = (redo, (max(60, budget[donor] - extra), trial, trial_dist))
+                break
+        if donated is None:
             break
-        extra = 0
+        redo, gift = donated
         for n in redo:
-            new = int(round(budget[n] * grow))
-            extra += new - budget[n]
-            budget[n] = new
-            out[n] = simplified(meshes[n], new)
+            budget[n] = int(round(budget[n] * grow))
+            out[n], usable[n] = simplified(n, budget[n])
             dist[n] = hausdorff_mm(meshes[n], out[n])
-        if donor is not None and extra:
-            budget[donor] = max(60, budget[donor] - extra)
-            out[donor] = simplified(meshes[donor], budget[donor])
-            dist[donor] = hausdorff_mm(meshes[donor], out[donor])
+        if gift is not None:
+            budget[donor], out[donor], dist[donor] = gift
     return out, budget, dist
-

@@ -33,6 +33,7 @@ class SurfaceParams:
     skin_node_weight: float = 0.4  #: skin node density relative to the bones' (it is smoother)
     max_hausdorff_mm: float = 1.0  #: a surface simplified farther than this from its source gets more nodes
     carve_margin_mm: float = 0.05  #: carve this much wider than the gap (the vertex step closes the rest)
+    max_outside_fraction: float = 0.5  #: a bone with more of its surface outside the skin is refused
 
 
 @dataclass
@@ -52,16 +53,36 @@ def _log(msg: str, t0: float, verbose: bool) -> None:
         print(f"  [{time.perf_counter() - t0:6.1f} s] {msg}", file=sys.stderr, flush=True)
 
 
+def _untangled(name: str, mesh: trimesh.Trimesh) -> trimesh.Trimesh | None:
+    """``mesh`` with any self-intersecting faces cut out and re-closed, or None if that fails or would
+    change the surface noticeably (over 1 % of its volume or 5 % of its nodes: better simplify less)."""
+    try:
+        fixed, found = repair.remove_self_intersections(mesh, name)
+    except SurfaceError:
+        return None
+    if found and (abs(fixed.volume / mesh.volume - 1) > 0.01 or len(fixed.vertices) < 0.95 * len(mesh.vertices)):
+        return None
+    return fixed
+
+
 def prepare_surfaces(patient: Patient, params: SurfaceParams | None = None, verbose: bool = True) -> PreparedSurfaces:
     params = params or SurfaceParams()
     t0 = time.perf_counter()
     if patient.skin is None:
         raise SurfaceError(f"{patient.toml_path}: no skin given; generating a soft-tissue envelope is not "
                            "implemented yet (issue 3, item 6)")
-    repaired, reports = {}, {}
+    repaired, reports, untangled = {}, {}, {}
     for name, mesh in patient.bones.items():
         repaired[name], reports[name] = repair_surface(mesh, patient.bone_files[name])
+        repaired[name], untangled[name] = repair.remove_self_intersections(repaired[name], patient.bone_files[name])
     skin, reports["skin"] = repair_surface(patient.skin, patient.skin_file, closed=False)
+    skin_vtk = proximity.polydata(skin)  # VTK's side of the closest point: good enough for a fraction
+    for name, mesh in repaired.items():
+        sample = mesh.vertices[:: max(1, len(mesh.vertices) // 200)]
+        outside = float((proximity.signed_gap(sample, skin_vtk) > 0).mean())
+        if outside > params.max_outside_fraction:
+            raise SurfaceError(f"{patient.bone_files[name]}: the bone lies {outside:.0%} outside the skin "
+                               f"({patient.skin_file}); both must be segmented from the same scan, in one frame")
     _log("repaired", t0, verbose)
     table_seg = segments.segment_table()
     if params.keep_phalanges_separate:
@@ -73,6 +94,11 @@ def prepare_surfaces(patient: Patient, params: SurfaceParams | None = None, verb
     axes = frame.foot_axes(repaired)
     height = patient.shank_cut_height_mm or shank.default_cut_height_mm(axes, repaired, skin)
     sole = shank.sole_height(axes, skin, {})
+    skin_top = float(axes.heights(skin.vertices).max() - sole)
+    if skin_top <= height:
+        raise SurfaceError(f"{patient.skin_file}: the skin does not reach the cut height ({height:.1f} mm above the "
+                           f"sole; it ends at {skin_top:.1f} mm); lower [shank] cut_height_mm in "
+                           f"{patient.toml_path.name} or give a longer skin")
     top = float(axes.origin @ axes.up + sole + height + params.trim_margin_mm)
     for name in ("tibia", "fibula"):
         segs[name] = booleans.keep_below(segs[name], axes.up, top)
@@ -89,7 +115,7 @@ def prepare_surfaces(patient: Patient, params: SurfaceParams | None = None, verb
     budget = simplify.node_budget(all_surf, params.surface_node_budget, weights={"skin": params.skin_node_weight})
     simple, budget, hausdorff = simplify.decimate_within(
         all_surf, budget, params.max_hausdorff_mm, donor="skin",
-        accept=lambda n, m: len(repair.self_intersecting_faces(m)) == 0)
+        fix=_untangled)
     _log(f"simplified to {sum(len(m.vertices) for m in simple.values())} nodes", t0, verbose)
     bones_s = {n: m for n, m in simple.items() if n != "skin"}
     bones_s, gap_rep2 = gaps.resolve_gaps(bones_s, params.min_gap_mm)
@@ -130,6 +156,8 @@ def prepare_surfaces(patient: Patient, params: SurfaceParams | None = None, verb
             "nearest": neighbours[name][0] if name in neighbours else "",
             "min_skin_clearance_mm": clearance.get(name, np.nan),
             "dropped_components": rep.dropped_components if rep else 0,
+            "self_intersections_removed": sum(untangled.get(b, 0) for b in repaired
+                                              if table_seg.get(b, (b,))[0] == name),
         })
     table = pd.DataFrame(rows).set_index("surface")
     foot_vol = {n: v for n, v in raw_volume.items() if n not in shank_names}

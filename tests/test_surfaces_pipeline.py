@@ -1,0 +1,167 @@
+"""The surfaces pipeline end to end (issue 3): acceptance, invariance to position, orientation, unit and side,
+byte-identical outputs, and the bad inputs it must handle or refuse."""
+
+from __future__ import annotations
+
+import filecmp
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+
+from flatfoot import surface_io, surfaces
+from flatfoot.patient import PatientError, UnitWarning, load_patient
+from flatfoot.repair import SurfaceError
+
+CI = surfaces.SurfaceParams(surface_node_budget=3000)
+
+
+def write_copy(patient, dest: Path, transform: np.ndarray | None = None, unit: str = "mm", per_mm: float = 1.0,
+               side: str = "right", drop_skin: bool = False, edit=None) -> Path:
+    """A patient folder holding ``patient``'s surfaces moved by ``transform`` (mm), mirrored to a left foot
+    if asked, written in ``unit`` (``per_mm`` file units per mm), with ``edit(name, mesh)`` applied last."""
+    dest.mkdir(parents=True, exist_ok=True)
+    T = np.eye(4) if transform is None else transform
+    items = dict(patient.bones) if drop_skin else dict(patient.bones, skin=patient.skin)
+    lines = ["[subject]", f'id = "{dest.name}"', f'side = "{side}"', f"body_mass_kg = {patient.subject.body_mass_kg}",
+             f"height_m = {patient.subject.height_m}", "", "[units]", f'length = "{unit}"', "", "[bones]"]
+    for name, mesh in items.items():
+        m = mesh.copy()
+        m.apply_transform(T)
+        if side == "left":
+            m = trimesh.Trimesh(m.vertices * [-1.0, 1.0, 1.0], m.faces[:, ::-1], process=False)
+        m = trimesh.Trimesh(m.vertices * per_mm, m.faces, process=False)
+        if edit is not None:
+            m = edit(name, m)
+        surface_io.write_surfaces(dest / "surfaces", {name: m})
+        if name != "skin":
+            lines.append(f'{name} = "surfaces/{name}.ply"')
+    if not drop_skin:
+        lines += ["", "[skin]", 'file = "surfaces/skin.ply"']
+    (dest / "patient.toml").write_text("\n".join(lines) + "\n")
+    return dest
+
+
+def rigid(angles_deg=(23.0, -41.0, 67.0), shift_mm=(312.0, -187.5, 1044.0)) -> np.ndarray:
+    T = trimesh.transformations.euler_matrix(*np.radians(angles_deg), axes="sxyz")
+    T[:3, 3] = shift_mm
+    return T
+
+
+@pytest.fixture(scope="module")
+def phantom_result(phantom):
+    return surfaces.prepare_surfaces(phantom, CI, verbose=False)
+
+
+def test_phantom_meets_every_criterion(phantom_result):
+    checks = surfaces.acceptance(phantom_result, CI)
+    assert checks["met"].all(), checks[~checks["met"]].to_string()
+    s = phantom_result.summary
+    assert s["n_bone_segments"] == 17 and not s["envelope_generated"]
+    assert set(phantom_result.table.index) == set(phantom_result.bones) | {"skin"}
+
+
+def test_same_inputs_give_byte_identical_outputs(phantom, phantom_result, tmp_path):
+    surfaces.save_prepared(phantom_result, tmp_path / "one")
+    surfaces.save_prepared(surfaces.prepare_surfaces(phantom, CI, verbose=False), tmp_path / "two")
+    names = sorted(p.relative_to(tmp_path / "one") for p in (tmp_path / "one").rglob("*") if p.is_file())
+    assert len(names) == 20 + 2  # 20 surfaces, the table and the cut plane
+    match, mismatch, errors = filecmp.cmpfiles(tmp_path / "one", tmp_path / "two", [str(n) for n in names],
+                                               shallow=False)
+    assert not mismatch and not errors
+
+
+def test_a_left_foot_copy_gives_the_same_surfaces(phantom, phantom_result, tmp_path):
+    left = load_patient(write_copy(phantom, tmp_path / "left", side="left"))
+    assert left.mirrored
+    r = surfaces.prepare_surfaces(left, CI, verbose=False)
+    for name, mesh in phantom_result.bones.items():
+        assert np.array_equal(r.bones[name].vertices, mesh.vertices) and np.array_equal(r.bones[name].faces, mesh.faces)
+
+
+def _same_result(a, b, volume_tol_pct: float, node_tol: float):
+    """Same surfaces up to round-off: volumes per surface, total nodes (a surface near a growth threshold
+    may be simplified one step finer in one frame than in the other), the cut height."""
+    ta, tb = a.table, b.table
+    assert (ta["watertight"] & tb["watertight"]).all()
+    rel = abs(tb["nodes_after"].sum() / ta["nodes_after"].sum() - 1)
+    assert rel <= node_tol, (ta["nodes_after"] - tb["nodes_after"]).abs().sort_values().tail(3)
+    dv = np.abs(tb["volume_cm3"] / ta["volume_cm3"] - 1) * 100
+    assert dv.max() <= volume_tol_pct, dv.sort_values().tail(3)
+    assert b.summary["shank_cut_height_mm"] == pytest.approx(a.summary["shank_cut_height_mm"], abs=0.01)
+
+
+def test_a_moved_copy_in_metres_meets_the_same_criteria(phantom, phantom_result, tmp_path):
+    folder = write_copy(phantom, tmp_path / "moved_m", rigid(), unit="m", per_mm=1e-3)
+    moved = load_patient(folder)
+    r = surfaces.prepare_surfaces(moved, CI, verbose=False)
+    checks = surfaces.acceptance(r, CI)
+    assert checks["met"].all(), checks[~checks["met"]].to_string()
+    _same_result(phantom_result, r, volume_tol_pct=0.5, node_tol=0.05)
+
+
+@pytest.mark.slow
+def test_default_foot_moved_and_in_metres_matches_the_default_foot(default_patient, tmp_path):
+    """The default foot and a rotated, translated copy given in metres: same criteria met, same surfaces."""
+    base = surfaces.prepare_surfaces(default_patient, CI, verbose=False)
+    moved = load_patient(write_copy(default_patient, tmp_path / "moved_m", rigid(), unit="m", per_mm=1e-3))
+    r = surfaces.prepare_surfaces(moved, CI, verbose=False)
+    cb, cr = surfaces.acceptance(base, CI), surfaces.acceptance(r, CI)
+    assert (cb["met"] == cr["met"]).all(), cr.to_string()
+    everything_but_volume = cr.drop(index="total bone volume change (%)")
+    assert everything_but_volume["met"].all(), everything_but_volume.to_string()
+    _same_result(base, r, volume_tol_pct=1.0, node_tol=0.08)
+
+
+# --- bad inputs (issue 3, item 9) -------------------------------------------------------------------------
+
+def test_metres_declared_as_millimetres_are_detected_and_rescaled(phantom, tmp_path):
+    folder = write_copy(phantom, tmp_path / "metres", per_mm=1e-3)  # files in metres, patient.toml says mm
+    with pytest.warns(UnitWarning, match=r"patient\.toml: \[units\] length = 'mm' gives a foot 0\.2\d* mm long.*in m "):
+        p = load_patient(folder)
+    assert np.allclose(p.bones["talus"].vertices, phantom.bones["talus"].vertices, atol=1e-9)
+
+
+def test_a_foot_of_no_plausible_size_is_refused(phantom, tmp_path):
+    folder = write_copy(phantom, tmp_path / "tiny", per_mm=1e-6)
+    with pytest.raises(PatientError, match=r"patient\.toml: the foot bones are .* no length unit makes that a foot"):
+        load_patient(folder)
+
+
+def test_a_bone_outside_the_skin_is_refused(phantom, tmp_path):
+    def away(name, m):
+        return trimesh.Trimesh(m.vertices + [0, 0, -300.0], m.faces) if name == "navicular" else m
+
+    p = load_patient(write_copy(phantom, tmp_path / "outside", edit=away))
+    with pytest.raises(SurfaceError, match=r"navicular\.ply: the bone lies 100% outside the skin"):
+        surfaces.prepare_surfaces(p, CI, verbose=False)
+
+
+def test_a_skin_that_stops_below_the_cut_is_refused(phantom, tmp_path):
+    def short(name, m):
+        if name != "skin":
+            return m
+        return trimesh.intersections.slice_mesh_plane(m, [0, 0, -1.0], [0, 0, 60.0], cap=False)
+
+    p = load_patient(write_copy(phantom, tmp_path / "short", edit=short))
+    with pytest.raises(SurfaceError, match=r"the skin does not reach the cut height .* it ends at"):
+        surfaces.prepare_surfaces(p, CI, verbose=False)
+
+
+def test_a_self_intersecting_bone_is_repaired(phantom, tmp_path):
+    def dent(name, m):
+        if name != "cuboid":
+            return m
+        v = m.vertices.copy()
+        top = int(np.argmax(v[:, 2]))
+        v[top] -= [0, 0, 1.6 * np.ptp(v[:, 2])]  # pull one vertex through the bottom of the bone
+        return trimesh.Trimesh(v, m.faces, process=False)
+
+    p = load_patient(write_copy(phantom, tmp_path / "dented", edit=dent))
+    from flatfoot.repair import self_intersecting_faces
+
+    assert len(self_intersecting_faces(p.bones["cuboid"])) > 0
+    r = surfaces.prepare_surfaces(p, CI, verbose=False)
+    assert r.summary["n_intersecting_faces"] == 0 and r.table.loc["cuboid", "self_intersections_removed"] > 0
