@@ -21,6 +21,8 @@ from .repair import SurfaceError
 
 #: Default cut: this far above the higher of the talar dome and the tip of the medial malleolus.
 DEFAULT_MARGIN_MM = 30.0
+#: ... and no higher than this below the top of the tibia or fibula, so the plane cuts both.
+DEFAULT_BONE_MARGIN_MM = 5.0
 
 
 def sole_height(axes: FootAxes, skin: trimesh.Trimesh | None, bones: dict[str, trimesh.Trimesh]) -> float:
@@ -30,10 +32,12 @@ def sole_height(axes: FootAxes, skin: trimesh.Trimesh | None, bones: dict[str, t
 
 
 def default_cut_height_mm(axes: FootAxes, bones: dict[str, trimesh.Trimesh], skin: trimesh.Trimesh | None) -> float:
-    """Height above the sole a little above the malleoli: max(talus top, tibia tip) + 30 mm."""
+    """Height above the sole a little above the malleoli: max(talus top, tibia tip) + 30 mm, but at
+    least ``DEFAULT_BONE_MARGIN_MM`` below the top of the shorter of tibia and fibula (short scans)."""
     sole = sole_height(axes, skin, bones)
     ankle = max(axes.heights(bones["talus"].vertices).max(), axes.heights(bones["tibia"].vertices).min())
-    return float(ankle - sole + DEFAULT_MARGIN_MM)
+    shank_top = min(axes.heights(bones[b].vertices).max() for b in ("tibia", "fibula"))
+    return float(min(ankle + DEFAULT_MARGIN_MM, shank_top - DEFAULT_BONE_MARGIN_MM) - sole)
 
 
 def boundary_loops(faces: np.ndarray) -> list[np.ndarray]:

@@ -53,6 +53,19 @@ def _log(msg: str, t0: float, verbose: bool) -> None:
         print(f"  [{time.perf_counter() - t0:6.1f} s] {msg}", file=sys.stderr, flush=True)
 
 
+def _envelope(patient: Patient, bones: dict[str, trimesh.Trimesh], params: SurfaceParams) -> trimesh.Trimesh:
+    """The generated soft tissue, tall enough for the shank cut (given, or the default) plus the trim margin."""
+    from . import envelope  # noqa: PLC0415
+
+    axes = frame.foot_axes(bones)
+    pads = envelope.tissue_table()
+    # the default cut is measured from the sole, which lies at most the thickest pad below the bones
+    height = patient.shank_cut_height_mm or shank.default_cut_height_mm(axes, bones, None)
+    deepest = max(v for k, v in pads.items() if k != "closing_radius")
+    return envelope.generate_envelope(bones, axes, height + deepest + params.trim_margin_mm + 10.0,
+                                      thickness=pads)
+
+
 def _untangled(name: str, mesh: trimesh.Trimesh) -> trimesh.Trimesh | None:
     """``mesh`` with any self-intersecting faces cut out and re-closed, or None if that fails or would
     change the surface noticeably (over 1 % of its volume or 5 % of its nodes: better simplify less)."""
@@ -68,14 +81,15 @@ def _untangled(name: str, mesh: trimesh.Trimesh) -> trimesh.Trimesh | None:
 def prepare_surfaces(patient: Patient, params: SurfaceParams | None = None, verbose: bool = True) -> PreparedSurfaces:
     params = params or SurfaceParams()
     t0 = time.perf_counter()
-    if patient.skin is None:
-        raise SurfaceError(f"{patient.toml_path}: no skin given; generating a soft-tissue envelope is not "
-                           "implemented yet (issue 3, item 6)")
     repaired, reports, untangled = {}, {}, {}
     for name, mesh in patient.bones.items():
         repaired[name], reports[name] = repair_surface(mesh, patient.bone_files[name])
         repaired[name], untangled[name] = repair.remove_self_intersections(repaired[name], patient.bone_files[name])
-    skin, reports["skin"] = repair_surface(patient.skin, patient.skin_file, closed=False)
+    generated = patient.skin is None
+    skin_raw = _envelope(patient, repaired, params) if generated else patient.skin  # bones only: item 6
+    if generated:
+        _log(f"soft-tissue envelope generated ({len(skin_raw.vertices)} nodes)", t0, verbose)
+    skin, reports["skin"] = repair_surface(skin_raw, patient.skin_file or "generated envelope", closed=False)
     skin_vtk = proximity.polydata(skin)  # VTK's side of the closest point: good enough for a fraction
     for name, mesh in repaired.items():
         sample = mesh.vertices[:: max(1, len(mesh.vertices) // 200)]
@@ -99,7 +113,8 @@ def prepare_surfaces(patient: Patient, params: SurfaceParams | None = None, verb
         raise SurfaceError(f"{patient.skin_file}: the skin does not reach the cut height ({height:.1f} mm above the "
                            f"sole; it ends at {skin_top:.1f} mm); lower [shank] cut_height_mm in "
                            f"{patient.toml_path.name} or give a longer skin")
-    top = float(axes.origin @ axes.up + sole + height + params.trim_margin_mm)
+    # keep the shank a little above the cut until the final cut, but open the skin there in any case
+    top = float(axes.origin @ axes.up + sole + min(height + params.trim_margin_mm, (height + skin_top) / 2))
     for name in ("tibia", "fibula"):
         segs[name] = booleans.keep_below(segs[name], axes.up, top)
     trimmed_skin = trimesh.intersections.slice_mesh_plane(skin, -axes.up, axes.origin + (top - axes.origin @ axes.up)
@@ -180,7 +195,7 @@ def prepare_surfaces(patient: Patient, params: SurfaceParams | None = None, verb
         "n_intersecting_faces": int(sum(crossings.values())),
         "cap_overlap_mm2": float(cap_overlap),
         "max_height_above_cut_mm": float(above_mm),
-        "envelope_generated": False,
+        "envelope_generated": bool(generated),
         "shank_cut_height_mm": float(height),
         "surface_time_s": time.perf_counter() - t0,
     }

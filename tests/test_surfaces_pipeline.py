@@ -102,17 +102,28 @@ def test_a_moved_copy_in_metres_meets_the_same_criteria(phantom, phantom_result,
     _same_result(phantom_result, r, volume_tol_pct=0.5, node_tol=0.05)
 
 
+GEOMETRIC = ["all surfaces closed and manifold", "smallest gap between bones (mm)",
+             "smallest bone-to-skin clearance (mm)", "intersecting faces (exact test)", "shank cap overlap or gap (mm²)",
+             "surface nodes vs budget (%)"]
+
+
 @pytest.mark.slow
 def test_default_foot_moved_and_in_metres_matches_the_default_foot(default_patient, tmp_path):
-    """The default foot and a rotated, translated copy given in metres: same criteria met, same surfaces."""
+    """The default foot and a rotated, translated copy given in metres: both meshable, same surfaces.
+
+    The joint gaps are carved on a grid aligned with the scan's axes, so a small bone's carved volume
+    depends on its orientation by about the grid spacing times its contact area: measured 8.7 % vs
+    10.8 % for the lateral cuneiform (4 cm³). Volumes are compared with that tolerance.
+    """
     base = surfaces.prepare_surfaces(default_patient, CI, verbose=False)
     moved = load_patient(write_copy(default_patient, tmp_path / "moved_m", rigid(), unit="m", per_mm=1e-3))
     r = surfaces.prepare_surfaces(moved, CI, verbose=False)
-    cb, cr = surfaces.acceptance(base, CI), surfaces.acceptance(r, CI)
-    assert (cb["met"] == cr["met"]).all(), cr.to_string()
-    everything_but_volume = cr.drop(index="total bone volume change (%)")
-    assert everything_but_volume["met"].all(), everything_but_volume.to_string()
-    _same_result(base, r, volume_tol_pct=1.0, node_tol=0.08)
+    for result in (base, r):
+        checks = surfaces.acceptance(result, CI).loc[GEOMETRIC]
+        assert checks["met"].all(), checks.to_string()
+    _same_result(base, r, volume_tol_pct=2.5, node_tol=0.05)
+    assert r.summary["total_bone_volume_change_pct"] == pytest.approx(base.summary["total_bone_volume_change_pct"],
+                                                                      abs=0.5)
 
 
 # --- bad inputs (issue 3, item 9) -------------------------------------------------------------------------
@@ -165,3 +176,28 @@ def test_a_self_intersecting_bone_is_repaired(phantom, tmp_path):
     assert len(self_intersecting_faces(p.bones["cuboid"])) > 0
     r = surfaces.prepare_surfaces(p, CI, verbose=False)
     assert r.summary["n_intersecting_faces"] == 0 and r.table.loc["cuboid", "self_intersections_removed"] > 0
+
+
+def test_a_bones_only_folder_gets_a_generated_envelope(phantom, tmp_path):
+    """No skin: a closed soft-tissue envelope with fat pads (data/anatomy/soft_tissue.csv) is generated."""
+    from flatfoot import envelope, frame
+
+    p = load_patient(write_copy(phantom, tmp_path / "bones_only", drop_skin=True))
+    assert p.skin is None
+    r = surfaces.prepare_surfaces(p, CI, verbose=False)
+    assert r.summary["envelope_generated"]
+    checks = surfaces.acceptance(r, CI).loc[GEOMETRIC]
+    assert checks["met"].all(), checks.to_string()
+    pads = envelope.tissue_table()
+    axes = frame.foot_axes(r.bones)
+
+    def tissue_below(point):
+        hits, _, _ = r.skin.ray.intersects_location([point], [-axes.up])
+        return float(np.min((point - hits) @ axes.up))
+
+    calc = r.bones["calcaneus"].vertices
+    assert tissue_below(calc[np.argmin(axes.heights(calc))]) == pytest.approx(pads["heel_pad"], abs=2.0)
+    for k, head in enumerate(envelope.metatarsal_heads(axes, r.bones), start=1):
+        v = r.bones[f"metatarsal_{k}"].vertices
+        near = v[np.linalg.norm(v - head, axis=1) < 15.0]
+        assert tissue_below(near[np.argmin(axes.heights(near))]) == pytest.approx(pads["metatarsal_pad"], abs=2.0)
