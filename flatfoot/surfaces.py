@@ -1,6 +1,7 @@
 """Paper §II.A: from a patient's raw surfaces to clean, non-intersecting, simplified closed surfaces.
 
-Order (each step one module): repair every surface (:mod:`repair`) → group bones into segments
+Order (each step one module): repair every surface (:mod:`repair`), or generate a soft-tissue
+envelope when no skin is given (:mod:`envelope`) → group bones into segments
 (:mod:`segments`) → trim the shank a little above the cut → open joint gaps by carving along the
 offset bisector (:func:`gaps.carve_gaps`) → guarantee soft tissue under the skin → simplify toward the
 node budget (:mod:`simplify`) → restore the small losses of gap and clearance on the simplified
@@ -79,6 +80,7 @@ def _untangled(name: str, mesh: trimesh.Trimesh) -> trimesh.Trimesh | None:
 
 
 def prepare_surfaces(patient: Patient, params: SurfaceParams | None = None, verbose: bool = True) -> PreparedSurfaces:
+    """Every step of the module docstring on one patient; progress to stderr when ``verbose``."""
     params = params or SurfaceParams()
     t0 = time.perf_counter()
     repaired, reports, untangled = {}, {}, {}
@@ -227,7 +229,8 @@ def save_prepared(prepared: PreparedSurfaces, folder) -> dict:
 
     folder = Path(folder)
     paths = surface_io.write_surfaces(folder / "surfaces", dict(prepared.bones, skin=prepared.skin))
-    atomic.write_text(folder / "surfaces.csv", prepared.table.to_csv(float_format="%.6g"))
+    # six significant digits, and nothing below a nanometre (round-off of zero distances varies run to run)
+    atomic.write_text(folder / "surfaces.csv", prepared.table.round(9).to_csv(float_format="%.6g"))
     cut = prepared.cut
     atomic.write_text(folder / "shank_cut.json", json.dumps({
         "height_above_sole_mm": round(float(cut.height_above_sole_mm), 9),

@@ -70,7 +70,10 @@ def test_same_inputs_give_byte_identical_outputs(phantom, phantom_result, tmp_pa
     assert len(names) == 20 + 2  # 20 surfaces, the table and the cut plane
     match, mismatch, errors = filecmp.cmpfiles(tmp_path / "one", tmp_path / "two", [str(n) for n in names],
                                                shallow=False)
-    assert not mismatch and not errors
+    diff = {n: [(x, y) for x, y in zip((tmp_path / "one" / n).read_text().splitlines(),
+                                       (tmp_path / "two" / n).read_text().splitlines()) if x != y]
+            for n in mismatch if n.endswith((".csv", ".json"))}
+    assert not mismatch and not errors, diff
 
 
 def test_a_left_foot_copy_gives_the_same_surfaces(phantom, phantom_result, tmp_path):
