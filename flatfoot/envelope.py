@@ -19,7 +19,7 @@ import numpy as np
 import trimesh
 
 from . import bones as canon
-from . import paths, proximity
+from . import levelset, paths, proximity
 from .frame import FootAxes
 
 
@@ -56,8 +56,6 @@ def generate_envelope(bones: dict[str, trimesh.Trimesh], axes: FootAxes, top_mm:
 
     ``pad_width_mm`` is the radius over which a fat pad fades out in the plantar plane.
     """
-    from . import gaps  # noqa: PLC0415  (grid helpers)
-
     t = dict(thickness or tissue_table())
     R = t.pop("closing_radius")
     t_max = max(t.values())
@@ -76,12 +74,12 @@ def generate_envelope(bones: dict[str, trimesh.Trimesh], axes: FootAxes, top_mm:
     P = np.stack(np.meshgrid(*grid_axes, indexing="ij"), axis=-1).reshape(-1, 3)
     hi = origin + spacing_mm * (dims - 1)
     # distance to the bones, and which bone is nearest (for the shank layer and the pads)
-    samples = [gaps._surface_tree(m, origin, hi, spacing_mm / 2).data for m in keep.values()]
+    samples = [levelset.surface_tree(m, origin, hi, spacing_mm / 2).data for m in keep.values()]
     owner_of = np.repeat(np.arange(len(samples)), [len(x) for x in samples])
     all_samples = np.vstack(samples)
     d0, i0 = _grid_distance(all_samples, P, R + t_max + 2 * spacing_mm)  # every envelope point has a bone
     # closing: dilate by R (A = {d0 ≤ R}), then erode by R using the distance to A's boundary
-    dilated = gaps._closed_level_set((R - np.where(inside, -d0, d0)).reshape(shape), origin, spacing_mm)
+    dilated = levelset.closed_level_set((R - np.where(inside, -d0, d0)).reshape(shape), origin, spacing_mm)
     in_A = inside | (d0 <= R)
     dA, _ = _grid_distance(_dense_samples(dilated, spacing_mm / 2), P, R + t_max + 2 * spacing_mm)
     sd_closed = np.where(in_A, R - dA, R + dA)  # signed distance to the closed bones (negative inside)
@@ -103,7 +101,7 @@ def generate_envelope(bones: dict[str, trimesh.Trimesh], axes: FootAxes, top_mm:
     thick = general + down * (np.maximum(t["heel_pad"] - general, 0) * heel
                               + np.maximum(t["metatarsal_pad"] - general, 0) * met * (1 - heel))
     field = np.minimum(thick - sd_closed, top_mm - (axes.heights(P) - floor))  # flat top at top_mm
-    mesh = gaps._closed_level_set(field.reshape(shape), origin, spacing_mm)
+    mesh = levelset.closed_level_set(field.reshape(shape), origin, spacing_mm)
     if mesh is None:
         raise ValueError("envelope: the level set is empty or not closed")
     parts = mesh.split(only_watertight=True)
@@ -112,7 +110,5 @@ def generate_envelope(bones: dict[str, trimesh.Trimesh], axes: FootAxes, top_mm:
 
 def _dense_samples(mesh: trimesh.Trimesh, sample_mm: float) -> np.ndarray:
     """Points on every triangle of ``mesh``, no farther apart than about ``sample_mm``."""
-    from . import gaps  # noqa: PLC0415
-
     lo, hi = mesh.bounds
-    return gaps._surface_tree(mesh, lo, hi, sample_mm).data
+    return levelset.surface_tree(mesh, lo, hi, sample_mm).data

@@ -15,7 +15,7 @@ import numpy as np
 import scipy.sparse as sp
 import trimesh
 
-from . import intersect, proximity
+from . import intersect, levelset, proximity
 from .repair import umbrella_operator as _smoother
 
 
@@ -193,27 +193,6 @@ def ensure_clearance(skin: trimesh.Trimesh, bones: dict[str, trimesh.Trimesh], c
     return out, {"min_clearance_before_mm": start, "min_clearance_after_mm": end, "moved_skin_vertices": moved}
 
 
-def _surface_tree(mesh: trimesh.Trimesh, lo: np.ndarray, hi: np.ndarray, sample_mm: float):
-    """KD-tree of points sampled every ``sample_mm`` on the triangles near the box [lo, hi]."""
-    from scipy.spatial import cKDTree  # noqa: PLC0415
-
-    centres = mesh.triangles_center
-    tri = mesh.triangles[np.all((centres >= lo - 5) & (centres <= hi + 5), axis=1)]
-    per_tri = np.clip(np.ceil(np.linalg.norm(tri - np.roll(tri, 1, axis=1), axis=2).max(axis=1) / sample_mm), 1, 24)
-    chunks = []
-    for k in np.unique(per_tri).astype(int):  # a barycentric lattice fine enough for each triangle
-        i, j = np.meshgrid(np.arange(k + 1), np.arange(k + 1), indexing="ij")
-        keep = i + j <= k
-        w = np.c_[i[keep], j[keep], k - i[keep] - j[keep]] / k
-        chunks.append(np.einsum("pk,fkd->fpd", w, tri[per_tri == k]).reshape(-1, 3))
-    return cKDTree(np.vstack(chunks))
-
-
-def _distance(tree, points: np.ndarray, cap_mm: float) -> np.ndarray:
-    dist, _ = tree.query(points, distance_upper_bound=cap_mm, workers=-1)
-    return np.minimum(dist, cap_mm)
-
-
 def _pair_fields(a: trimesh.Trimesh, b: trimesh.Trimesh, origin: np.ndarray, spacing: float, dims: np.ndarray,
                  gap_mm: float, coarse: int = 4) -> tuple[np.ndarray, np.ndarray]:
     """Signed distances d_a, d_b (negative inside; grid indexed [x, y, z]) accurate where carving needs them.
@@ -239,9 +218,9 @@ def _pair_fields(a: trimesh.Trimesh, b: trimesh.Trimesh, origin: np.ndarray, spa
     fields, trees, insides = [], [], []
     for mesh in (a, b):
         inside = proximity.grid_inside(mesh, origin, spacing, dims)
-        tree = _surface_tree(mesh, lo - 2 * spacing, hi + 2 * spacing, spacing)
+        tree = levelset.surface_tree(mesh, lo - 2 * spacing, hi + 2 * spacing, spacing)
         sub = P[::coarse, ::coarse, ::coarse]
-        d = _distance(tree, sub.reshape(-1, 3), cap_mm).reshape(sub.shape[:3])
+        d = levelset.distance(tree, sub.reshape(-1, 3), cap_mm).reshape(sub.shape[:3])
         d = np.where(inside[::coarse, ::coarse, ::coarse], -d, d)
         fields.append(d[np.ix_(*(c // coarse for c in near))])
         trees.append(tree)
@@ -250,29 +229,9 @@ def _pair_fields(a: trimesh.Trimesh, b: trimesh.Trimesh, origin: np.ndarray, spa
     need = (((da < reach + 0.5) & (np.abs(gap_mm - (db - da)) < band))
             | ((db < reach + 0.5) & (np.abs(gap_mm - (da - db)) < band)))
     for d, tree, inside in zip(fields, trees, insides):
-        exact = _distance(tree, P[need], cap_mm)
+        exact = levelset.distance(tree, P[need], cap_mm)
         d[need] = np.where(inside[need], -exact, exact)
     return da, db
-
-
-def _closed_level_set(field: np.ndarray, origin: np.ndarray, spacing: float) -> trimesh.Trimesh | None:
-    """Closed surface of {field > 0} (grid indexed [x, y, z]); the grid's outer layer is forced outside."""
-    import pyvista as pv  # noqa: PLC0415
-
-    f = field.copy()
-    f[0], f[-1], f[:, 0], f[:, -1], f[:, :, 0], f[:, :, -1] = -1.0, -1.0, -1.0, -1.0, -1.0, -1.0
-    grid = pv.ImageData(dimensions=f.shape, spacing=(spacing,) * 3, origin=origin)
-    grid.point_data["f"] = f.ravel(order="F")  # VTK: x fastest
-    surf = grid.contour([0.0], scalars="f", method="flying_edges")
-    if surf.n_cells == 0:
-        return None
-    surf = surf.triangulate().clean()
-    mesh = trimesh.Trimesh(np.asarray(surf.points), surf.faces.reshape(-1, 4)[:, 1:], process=True)
-    if not mesh.is_watertight:
-        return None
-    if mesh.volume < 0:
-        mesh.invert()
-    return mesh
 
 
 def carve_pair(a: trimesh.Trimesh, b: trimesh.Trimesh, gap_mm: float, spacing_mm: float = 0.25,
@@ -300,7 +259,7 @@ def carve_pair(a: trimesh.Trimesh, b: trimesh.Trimesh, gap_mm: float, spacing_mm
     da, db = _pair_fields(a, b, origin, spacing_mm, dims, gap_mm)
     out = []
     for mesh, field in ((a, gap_mm - (db - da)), (b, gap_mm - (da - db))):
-        cutter = _closed_level_set(field, origin, spacing_mm)
+        cutter = levelset.closed_level_set(field, origin, spacing_mm)
         if cutter is None:
             out.append(mesh)
             continue
