@@ -144,23 +144,21 @@ def test_a_foot_of_no_plausible_size_is_refused(phantom, tmp_path):
         load_patient(folder)
 
 
-def test_a_bone_outside_the_skin_is_refused(phantom, tmp_path):
-    def away(name, m):
-        return trimesh.Trimesh(m.vertices + [0, 0, -300.0], m.faces) if name == "navicular" else m
-
-    p = load_patient(write_copy(phantom, tmp_path / "outside", edit=away))
-    with pytest.raises(SurfaceError, match=r"navicular\.ply: the bone lies 100% outside the skin"):
-        surfaces.prepare_surfaces(p, CI, verbose=False)
+def _navicular_moved_away(name, m):
+    return trimesh.Trimesh(m.vertices + [0, 0, -300.0], m.faces) if name == "navicular" else m
 
 
-def test_a_skin_that_stops_below_the_cut_is_refused(phantom, tmp_path):
-    def short(name, m):
-        if name != "skin":
-            return m
-        return trimesh.intersections.slice_mesh_plane(m, [0, 0, -1.0], [0, 0, 60.0], cap=False)
+def _skin_cut_at_60_mm(name, m):
+    return trimesh.intersections.slice_mesh_plane(m, [0, 0, -1.0], [0, 0, 60.0], cap=False) if name == "skin" else m
 
-    p = load_patient(write_copy(phantom, tmp_path / "short", edit=short))
-    with pytest.raises(SurfaceError, match=r"the skin does not reach the cut height .* it ends at"):
+
+@pytest.mark.parametrize("edit,message", [
+    (_navicular_moved_away, r"navicular\.ply: the bone lies 100% outside the skin"),
+    (_skin_cut_at_60_mm, r"skin\.ply: the skin does not reach the cut height .* it ends at"),
+])
+def test_unusable_inputs_are_refused_naming_the_file(phantom, tmp_path, edit, message):
+    p = load_patient(write_copy(phantom, tmp_path / "bad", edit=edit))
+    with pytest.raises(SurfaceError, match=message):
         surfaces.prepare_surfaces(p, CI, verbose=False)
 
 
