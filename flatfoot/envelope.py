@@ -19,7 +19,7 @@ import numpy as np
 import trimesh
 
 from . import bones as canon
-from . import levelset, paths, proximity
+from . import frame, levelset, paths, proximity
 from .frame import FootAxes
 
 
@@ -27,16 +27,6 @@ def tissue_table(path: Path | None = None) -> dict[str, float]:
     """Region → soft-tissue thickness (mm)."""
     with open(path or paths.DATA / "anatomy" / "soft_tissue.csv", newline="") as fh:
         return {r["region"]: float(r["thickness_mm"]) for r in csv.DictReader(fh)}
-
-
-def metatarsal_heads(axes: FootAxes, bones: dict[str, trimesh.Trimesh]) -> np.ndarray:
-    """Centre of each metatarsal's most distal fifth (mm): a point in its head."""
-    heads = []
-    for name in canon.METATARSALS:
-        v = bones[name].vertices
-        s = axes.lengths(v)
-        heads.append(v[s >= s.max() - 0.2 * np.ptp(s)].mean(axis=0))
-    return np.array(heads)
 
 
 def _grid_distance(samples: np.ndarray, P: np.ndarray, cap: float) -> tuple[np.ndarray, np.ndarray]:
@@ -94,7 +84,7 @@ def generate_envelope(bones: dict[str, trimesh.Trimesh], axes: FootAxes, top_mm:
     m_ = (P - axes.origin) @ axes.medial
     s_tuber = axes.lengths(bones["calcaneus"].vertices).mean()  # the heel pad covers the calcaneus behind its centroid
     heel = 1.0 / (1.0 + np.exp((s - s_tuber) / (pad_width_mm / 4)))
-    heads = metatarsal_heads(axes, bones)
+    heads = frame.metatarsal_heads(axes, bones)
     hs, hm = axes.lengths(heads), (heads - axes.origin) @ axes.medial
     met = np.exp(-((s[:, None] - hs) ** 2 + (m_[:, None] - hm) ** 2) / (2 * pad_width_mm**2)).max(axis=1)
     general = np.where(shank, t["shank"], t["general"])

@@ -56,3 +56,45 @@ def foot_length_mm(bones: dict[str, trimesh.Trimesh], skin: trimesh.Trimesh | No
         points = np.vstack([bones[b].vertices for b in canon.FOOT_BONES if b in bones])
     s = axes.lengths(points)
     return float(s.max() - s.min())
+
+
+def metatarsal_heads(axes: FootAxes, bones: dict[str, trimesh.Trimesh]) -> np.ndarray:
+    """Centre of each metatarsal's most distal fifth along ``axes.long`` (mm): a point in its head, rows MT1–MT5."""
+    heads = []
+    for name in canon.METATARSALS:
+        v = bones[name].vertices
+        s = axes.lengths(v)
+        heads.append(v[s >= s.max() - 0.2 * np.ptp(s)].mean(axis=0))
+    return np.array(heads)
+
+
+def _lowest(points: np.ndarray, up: np.ndarray) -> np.ndarray:
+    return points[int(np.argmin(points @ up))]
+
+
+def plantar_frame(bones: dict[str, trimesh.Trimesh], head_radius_mm: float = 15.0) -> FootAxes:
+    """An anatomical frame from the bones' plantar landmarks, the same on any patient whatever its pose or scale.
+
+    ``up`` is the normal of the plantar plane through the lowest points of the calcaneus and of the first
+    and fifth metatarsal heads (lowest along the coarse :func:`foot_axes` up; a head is the part of its
+    metatarsal within ``head_radius_mm`` of :func:`metatarsal_heads`); ``long`` runs from the heel point
+    toward the second metatarsal head, in that plane; ``medial`` = up × long points toward the first ray
+    (patients are stored as right feet). The origin is the heel point.
+    """
+    coarse = foot_axes(bones)
+    heads = metatarsal_heads(coarse, bones)
+
+    def head_low(k: int) -> np.ndarray:
+        v = bones[canon.METATARSALS[k]].vertices
+        return _lowest(v[np.linalg.norm(v - heads[k], axis=1) < head_radius_mm], coarse.up)
+
+    heel = _lowest(bones["calcaneus"].vertices, coarse.up)
+    mt1, mt5 = head_low(0), head_low(4)
+    up = np.cross(mt1 - heel, mt5 - heel)
+    up /= np.linalg.norm(up)
+    if up @ coarse.up < 0:
+        up = -up
+    long = heads[1] - heel
+    long -= (long @ up) * up
+    long /= np.linalg.norm(long)
+    return FootAxes(heel, up, long, np.cross(up, long))

@@ -108,3 +108,24 @@ def test_frame_and_length_follow_a_rigid_motion(phantom):
     np.testing.assert_allclose(b.long, rot @ a.long, atol=1e-9)
     assert frame.foot_length_mm(moved, move(phantom.skin)) == pytest.approx(
         frame.foot_length_mm(phantom.bones, phantom.skin), rel=1e-9)
+
+
+def test_plantar_frame_follows_the_bones_through_any_pose_and_scale(default_patient):
+    """The plantar frame (issue 4, item 2) moves with the bones: rotated, translated and scaled ×0.9."""
+    import trimesh
+
+    from flatfoot import frame
+
+    bones = default_patient.bones
+    axes = frame.plantar_frame(bones)
+    # right foot: medial points from the fifth ray toward the first; up from the sole toward the tibia
+    assert (bones["metatarsal_1"].centroid - bones["metatarsal_5"].centroid) @ axes.medial > 20.0
+    assert axes.heights(bones["talus"].vertices).min() > 0.0
+    assert abs(axes.up @ axes.long) < 1e-12 and np.linalg.norm(np.cross(axes.up, axes.long) - axes.medial) < 1e-12
+    R = trimesh.transformations.euler_matrix(0.4, -1.1, 2.3)[:3, :3]
+    shift, scale = np.array([120.0, -40.0, 900.0]), 0.9
+    moved = {n: trimesh.Trimesh(scale * m.vertices @ R.T + shift, m.faces, process=False) for n, m in bones.items()}
+    other = frame.plantar_frame(moved)
+    for a, b in ((axes.up, other.up), (axes.long, other.long), (axes.medial, other.medial)):
+        assert np.allclose(R @ a, b, atol=1e-9)
+    assert np.allclose(scale * R @ axes.origin + shift, other.origin, atol=1e-6)

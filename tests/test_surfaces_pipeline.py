@@ -198,7 +198,7 @@ def test_a_bones_only_folder_gets_a_generated_envelope(phantom, tmp_path):
 
     calc = r.bones["calcaneus"].vertices
     assert tissue_below(calc[np.argmin(axes.heights(calc))]) == pytest.approx(pads["heel_pad"], abs=2.0)
-    for k, head in enumerate(envelope.metatarsal_heads(axes, r.bones), start=1):
+    for k, head in enumerate(frame.metatarsal_heads(axes, r.bones), start=1):
         v = r.bones[f"metatarsal_{k}"].vertices
         near = v[np.linalg.norm(v - head, axis=1) < 15.0]
         assert tissue_below(near[np.argmin(axes.heights(near))]) == pytest.approx(pads["metatarsal_pad"], abs=2.0)
