@@ -29,16 +29,6 @@ def tissue_table(path: Path | None = None) -> dict[str, float]:
         return {r["region"]: float(r["thickness_mm"]) for r in csv.DictReader(fh)}
 
 
-def _grid_distance(samples: np.ndarray, P: np.ndarray, cap: float) -> tuple[np.ndarray, np.ndarray]:
-    """Distance from each grid point to the nearest sample (capped) and that sample's index (−1 if none)."""
-    from scipy.spatial import cKDTree  # noqa: PLC0415
-
-    tree = cKDTree(samples)
-    d, i = tree.query(P, distance_upper_bound=cap, workers=-1)
-    found = np.isfinite(d)
-    return np.where(found, d, cap), np.where(found, i, -1)
-
-
 def generate_envelope(bones: dict[str, trimesh.Trimesh], axes: FootAxes, top_mm: float,
                       spacing_mm: float = 2.0, thickness: dict[str, float] | None = None,
                       pad_width_mm: float = 15.0) -> trimesh.Trimesh:
@@ -60,18 +50,17 @@ def generate_envelope(bones: dict[str, trimesh.Trimesh], axes: FootAxes, top_mm:
     for m in keep.values():
         inside |= proximity.grid_inside(m, origin, spacing_mm, dims)
     inside = inside.ravel()
-    grid_axes = [origin[i] + spacing_mm * np.arange(dims[i]) for i in range(3)]
-    P = np.stack(np.meshgrid(*grid_axes, indexing="ij"), axis=-1).reshape(-1, 3)
+    P = levelset.grid_points(origin, spacing_mm, dims).reshape(-1, 3)
     hi = origin + spacing_mm * (dims - 1)
     # distance to the bones, and which bone is nearest (for the shank layer and the pads)
     samples = [levelset.surface_tree(m, origin, hi, spacing_mm / 2).data for m in keep.values()]
     owner_of = np.repeat(np.arange(len(samples)), [len(x) for x in samples])
     all_samples = np.vstack(samples)
-    d0, i0 = _grid_distance(all_samples, P, R + t_max + 2 * spacing_mm)  # every envelope point has a bone
+    d0, i0 = levelset.nearest(all_samples, P, R + t_max + 2 * spacing_mm)  # every envelope point has a bone
     # closing: dilate by R (A = {d0 ≤ R}), then erode by R using the distance to A's boundary
     dilated = levelset.closed_level_set((R - np.where(inside, -d0, d0)).reshape(shape), origin, spacing_mm)
     in_A = inside | (d0 <= R)
-    dA, _ = _grid_distance(_dense_samples(dilated, spacing_mm / 2), P, R + t_max + 2 * spacing_mm)
+    dA, _ = levelset.nearest(levelset.surface_samples(dilated, spacing_mm / 2), P, R + t_max + 2 * spacing_mm)
     sd_closed = np.where(in_A, R - dA, R + dA)  # signed distance to the closed bones (negative inside)
     # tissue thickness: uniform layer, thicker around the shank, pads below the calcaneus and the MT heads
     names = list(keep)
@@ -97,8 +86,3 @@ def generate_envelope(bones: dict[str, trimesh.Trimesh], axes: FootAxes, top_mm:
     parts = mesh.split(only_watertight=True)
     return max(parts, key=lambda p: p.volume) if len(parts) > 1 else mesh
 
-
-def _dense_samples(mesh: trimesh.Trimesh, sample_mm: float) -> np.ndarray:
-    """Points on every triangle of ``mesh``, no farther apart than about ``sample_mm``."""
-    lo, hi = mesh.bounds
-    return levelset.surface_tree(mesh, lo, hi, sample_mm).data

@@ -208,8 +208,7 @@ def _pair_fields(a: trimesh.Trimesh, b: trimesh.Trimesh, origin: np.ndarray, spa
     bone is far, so the cap is set high enough that such points fall outside the band.
     """
     lo, hi = origin, origin + spacing * (np.asarray(dims) - 1)
-    axes = [origin[i] + spacing * np.arange(dims[i]) for i in range(3)]
-    P = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1)
+    P = levelset.grid_points(origin, spacing, dims)
     near = [np.rint(np.arange(n) / coarse).astype(int) * coarse for n in dims]
     near = [np.minimum(c, (n - 1) // coarse * coarse) for c, n in zip(near, dims)]
     reach = np.sqrt(sum((np.arange(n) - c).max() ** 2 for c, n in zip(near, dims))) * spacing

@@ -22,10 +22,32 @@ def surface_tree(mesh: trimesh.Trimesh, lo: np.ndarray, hi: np.ndarray, sample_m
     return cKDTree(np.vstack(chunks))
 
 
+def grid_points(origin: np.ndarray, spacing: float, dims) -> np.ndarray:
+    """Coordinates of a regular grid's points, shape (nx, ny, nz, 3), indexed [x, y, z]."""
+    axes = [origin[i] + spacing * np.arange(dims[i]) for i in range(3)]
+    return np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1)
+
+
+def surface_samples(mesh: trimesh.Trimesh, sample_mm: float) -> np.ndarray:
+    """Points on every triangle of ``mesh``, no farther apart than about ``sample_mm``."""
+    lo, hi = mesh.bounds
+    return surface_tree(mesh, lo, hi, sample_mm).data
+
+
 def distance(tree, points: np.ndarray, cap_mm: float) -> np.ndarray:
     """Distance (mm) from each point to the nearest sample of ``tree``, no more than ``cap_mm``."""
     dist, _ = tree.query(points, distance_upper_bound=cap_mm, workers=-1)
     return np.minimum(dist, cap_mm)
+
+
+def nearest(samples: np.ndarray, P: np.ndarray, cap: float) -> tuple[np.ndarray, np.ndarray]:
+    """Distance from each point to the nearest of ``samples`` (at most ``cap``) and that sample's index (−1 if none)."""
+    from scipy.spatial import cKDTree  # noqa: PLC0415
+
+    tree = cKDTree(samples)
+    d, i = tree.query(P, distance_upper_bound=cap, workers=-1)
+    found = np.isfinite(d)
+    return np.where(found, d, cap), np.where(found, i, -1)
 
 
 def closed_level_set(field: np.ndarray, origin: np.ndarray, spacing: float) -> trimesh.Trimesh | None:

@@ -172,11 +172,10 @@ def cut_shank(tibia: trimesh.Trimesh, fibula: trimesh.Trimesh, skin: trimesh.Tri
     uv = np.c_[(pts - point) @ e1, (pts - point) @ e2]
     ends = np.cumsum([len(r) for r in rings]).astype(np.uint32)
     tri = np.asarray(mapbox_earcut.triangulate_float64(uv, ends), dtype=np.int64).reshape(-1, 3)
-    if len(tri):
-        tri = _restore_dropped_vertices(tri, uv)
     if len(tri) == 0:
         raise SurfaceError("shank cut: the skin cap could not be triangulated (the bone outlines must lie inside "
                            "the skin outline)")
+    tri = _restore_dropped_vertices(tri, uv)
     normal_z = np.cross(pts[tri[:, 1]] - pts[tri[:, 0]], pts[tri[:, 2]] - pts[tri[:, 0]]) @ up
     tri[normal_z < 0] = tri[normal_z < 0][:, ::-1]  # cap faces point up, out of the soft tissue
     # closed envelope: skin below + annulus + the bone caps (shared outline vertices)

@@ -58,7 +58,11 @@ def hausdorff_mm(a: trimesh.Trimesh, b: trimesh.Trimesh) -> float:
     return float(max(one["max"], two["max"]))
 
 
-def node_budget(meshes: dict[str, trimesh.Trimesh], total_vertices: int, min_vertices: int = 60,
+#: Fewest nodes a simplified surface keeps.
+MIN_VERTICES = 60
+
+
+def node_budget(meshes: dict[str, trimesh.Trimesh], total_vertices: int, min_vertices: int = MIN_VERTICES,
                 weights: dict[str, float] | None = None) -> dict[str, int]:
     """Split a total surface-node budget over the surfaces in proportion to weighted area (≥ ``min_vertices``).
 
@@ -121,10 +125,11 @@ def decimate_within(meshes: dict[str, trimesh.Trimesh], budget: dict[str, int], 
             if donor is None:
                 donated = (redo, None)
                 break
-            trial, _ = simplified(donor, max(60, budget[donor] - extra))
+            smaller = max(MIN_VERTICES, budget[donor] - extra)
+            trial, _ = simplified(donor, smaller)
             trial_dist = hausdorff_mm(meshes[donor], trial)
             if trial_dist <= max_hausdorff_mm or redo == must:
-                donated = (redo, (max(60, budget[donor] - extra), trial, trial_dist))
+                donated = (redo, (smaller, trial, trial_dist))
                 break
         if donated is None:
             break
