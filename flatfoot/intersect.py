@@ -14,13 +14,29 @@ def intersecting_faces(a: trimesh.Trimesh, b: trimesh.Trimesh | None = None) -> 
     VCG's per-face triangle–triangle intersection test selects every face crossing another one; faces
     that merely share an edge or a vertex do not count.
     """
-    mesh = a if b is None else trimesh.util.concatenate([a, b])
+    ms = _merged([a] if b is None else [a, b])
+    ms.compute_selection_by_self_intersections_per_face()
+    return int(ms.current_mesh().selected_face_number())
+
+
+def crossing_faces(a: trimesh.Trimesh, others: list[trimesh.Trimesh]) -> int:
+    """Number of faces of ``a`` that intersect another face of ``a`` or a face of ``others`` (exact VCG test)."""
+    if not len(a.faces):
+        return 0
+    ms = _merged([a] + list(others))
+    ms.compute_selection_by_self_intersections_per_face()
+    sel = ms.current_mesh().face_selection_array()
+    return int(sel[:len(a.faces)].sum())
+
+
+def _merged(meshes: list[trimesh.Trimesh]) -> pymeshlab.MeshSet:
+    """One pymeshlab mesh of all ``meshes`` (faces in order), vertices shared only where they coincide."""
+    mesh = trimesh.util.concatenate(meshes) if len(meshes) > 1 else meshes[0]
     mesh = trimesh.Trimesh(mesh.vertices, mesh.faces, process=False)
     mesh.merge_vertices(digits_vertex=9)
     ms = pymeshlab.MeshSet()
     ms.add_mesh(pymeshlab.Mesh(np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces, dtype=np.int32)))
-    ms.compute_selection_by_self_intersections_per_face()
-    return int(ms.current_mesh().selected_face_number())
+    return ms
 
 
 def boxes_overlap(a: trimesh.Trimesh, b: trimesh.Trimesh, margin: float = 0.0) -> bool:

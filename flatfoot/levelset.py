@@ -6,20 +6,32 @@ import numpy as np
 import trimesh
 
 
-def surface_tree(mesh: trimesh.Trimesh, lo: np.ndarray, hi: np.ndarray, sample_mm: float):
-    """KD-tree of points sampled every ``sample_mm`` on the triangles near the box [lo, hi]."""
-    from scipy.spatial import cKDTree  # noqa: PLC0415
-
-    centres = mesh.triangles_center
-    tri = mesh.triangles[np.all((centres >= lo - 5) & (centres <= hi + 5), axis=1)]
+def lattice_samples(mesh: trimesh.Trimesh, sample_mm: float, lo: np.ndarray | None = None,
+                    hi: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Points no farther apart than about ``sample_mm`` on the triangles of ``mesh`` (those near the box [lo, hi]
+    if given), and the index of the face each lies on."""
+    faces = np.arange(len(mesh.faces))
+    if lo is not None:
+        centres = mesh.triangles_center
+        faces = faces[np.all((centres >= lo - 5) & (centres <= hi + 5), axis=1)]
+    tri = mesh.triangles[faces]
     per_tri = np.clip(np.ceil(np.linalg.norm(tri - np.roll(tri, 1, axis=1), axis=2).max(axis=1) / sample_mm), 1, 24)
-    chunks = []
+    points, owner = [np.zeros((0, 3))], [np.zeros(0, dtype=np.int64)]
     for k in np.unique(per_tri).astype(int):  # a barycentric lattice fine enough for each triangle
         i, j = np.meshgrid(np.arange(k + 1), np.arange(k + 1), indexing="ij")
         keep = i + j <= k
         w = np.c_[i[keep], j[keep], k - i[keep] - j[keep]] / k
-        chunks.append(np.einsum("pk,fkd->fpd", w, tri[per_tri == k]).reshape(-1, 3))
-    return cKDTree(np.vstack(chunks))
+        sel = per_tri == k
+        points.append(np.einsum("pk,fkd->fpd", w, tri[sel]).reshape(-1, 3))
+        owner.append(np.repeat(faces[sel], len(w)))
+    return np.vstack(points), np.concatenate(owner)
+
+
+def surface_tree(mesh: trimesh.Trimesh, lo: np.ndarray, hi: np.ndarray, sample_mm: float):
+    """KD-tree of points sampled every ``sample_mm`` on the triangles near the box [lo, hi]."""
+    from scipy.spatial import cKDTree  # noqa: PLC0415
+
+    return cKDTree(lattice_samples(mesh, sample_mm, lo, hi)[0])
 
 
 def grid_points(origin: np.ndarray, spacing: float, dims) -> np.ndarray:

@@ -11,11 +11,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import mapbox_earcut
 import numpy as np
 import trimesh
 
-from . import booleans
+from . import booleans, lofts
 from .frame import FootAxes
 from .repair import SurfaceError
 
@@ -97,33 +96,6 @@ def _plane_basis(up: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return e1, np.cross(up, e1)
 
 
-def _restore_dropped_vertices(tri: np.ndarray, uv: np.ndarray, tol: float = 1e-9) -> np.ndarray:
-    """Put back the outline vertices an ear-clipping triangulation skipped.
-
-    Ear clipping drops a vertex lying on the straight line between its neighbours (a zero-area ear), so
-    the triangle edge spanning it would not conform to the outline. Each such vertex is inserted by
-    splitting the triangle whose edge it lies on.
-    """
-    tri = [tuple(t) for t in tri]
-    for v in sorted(set(range(len(uv))) - {i for t in tri for i in t}):
-        p = uv[v]
-        for k, t in enumerate(tri):
-            for j in range(3):
-                a, b, c = t[j], t[(j + 1) % 3], t[(j + 2) % 3]
-                ab = uv[b] - uv[a]
-                s = (p - uv[a]) @ ab / (ab @ ab)
-                if 0 < s < 1 and np.linalg.norm(uv[a] + s * ab - p) < tol * max(1.0, np.linalg.norm(ab)):
-                    tri[k:k + 1] = [(a, v, c), (v, b, c)]
-                    break
-            else:
-                continue
-            break
-        else:
-            raise SurfaceError(f"shank cut: the skin cap's triangulation left out outline vertex {v}, which lies on "
-                               "no triangle edge; move the cut height")
-    return np.array(tri, dtype=np.int64).reshape(-1, 3)
-
-
 def _cap_faces(mesh: trimesh.Trimesh, normal: np.ndarray, level: float, tol: float = 1e-6) -> np.ndarray:
     on = np.abs(mesh.vertices @ normal - level) < tol
     return np.flatnonzero(on[mesh.faces].all(axis=1))
@@ -171,11 +143,11 @@ def cut_shank(tibia: trimesh.Trimesh, fibula: trimesh.Trimesh, skin: trimesh.Tri
     pts = np.vstack(rings)
     uv = np.c_[(pts - point) @ e1, (pts - point) @ e2]
     ends = np.cumsum([len(r) for r in rings]).astype(np.uint32)
-    tri = np.asarray(mapbox_earcut.triangulate_float64(uv, ends), dtype=np.int64).reshape(-1, 3)
-    if len(tri) == 0:
-        raise SurfaceError("shank cut: the skin cap could not be triangulated (the bone outlines must lie inside "
-                           "the skin outline)")
-    tri = _restore_dropped_vertices(tri, uv)
+    try:
+        tri = lofts.triangulate_polygon(uv, ends)
+    except lofts.TriangulationError as exc:
+        raise SurfaceError(f"shank cut: the skin cap {exc} (the bone outlines must lie inside the skin outline; "
+                           "otherwise move the cut height)") from exc
     normal_z = np.cross(pts[tri[:, 1]] - pts[tri[:, 0]], pts[tri[:, 2]] - pts[tri[:, 0]]) @ up
     tri[normal_z < 0] = tri[normal_z < 0][:, ::-1]  # cap faces point up, out of the soft tissue
     # closed envelope: skin below + annulus + the bone caps (shared outline vertices)

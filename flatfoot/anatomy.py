@@ -1,0 +1,104 @@
+"""The connective-tissue anatomy tables of ``data/anatomy/`` (paper §II.B), read and checked against the segments.
+
+``ligaments.csv`` (62 rows), ``tendons.csv`` (9), ``tendon_waypoints.csv`` and ``fascia.csv`` (6 bands) name bones
+by the model's segment names and places by directions of the foot frame (``frame.plantar_frame``): ``anterior``
+(heel → toes), ``posterior``, ``medial``, ``lateral``, ``dorsal``/``proximal`` (up), ``plantar``/``distal`` (down),
+combined with ``+`` (``medial+plantar``). Every length in the tables is in mm for the reference foot
+(``REFERENCE_FOOT_LENGTH_MM``) and is scaled with the patient's foot length.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from . import paths
+from .frame import FootAxes
+
+#: Length (mm) of the default BodyParts3D foot's bones, heel to toe tip along the plantar frame, for which the
+#: millimetre figures of the anatomy tables are written (measured on chapter 1's surfaces, paper profile, with
+#: ``connective.foot_length``).
+REFERENCE_FOOT_LENGTH_MM = 222.4
+
+SIDES = ("anterior", "posterior", "medial", "lateral", "dorsal", "proximal", "plantar", "distal")
+
+
+class AnatomyError(ValueError):
+    """A table of ``data/anatomy`` (or a patient's override) that names an unknown bone or direction."""
+
+
+def direction(axes: FootAxes, spec: str) -> np.ndarray:
+    """Unit vector of a direction spec such as ``"medial+plantar"`` in the foot frame."""
+    basis = {"anterior": axes.long, "posterior": -axes.long, "medial": axes.medial, "lateral": -axes.medial,
+             "dorsal": axes.up, "proximal": axes.up, "plantar": -axes.up, "distal": -axes.up}
+    parts = [p.strip() for p in str(spec).split("+") if p.strip()]
+    unknown = [p for p in parts if p not in basis]
+    if not parts or unknown:
+        raise AnatomyError(f"direction '{spec}': unknown part(s) {unknown or '(empty)'}; use {', '.join(SIDES)}")
+    v = np.sum([np.asarray(basis[p], dtype=float) for p in parts], axis=0)
+    return v / np.linalg.norm(v)
+
+
+def _read(name: str, folder: Path | None) -> pd.DataFrame:
+    path = Path(folder or paths.DATA / "anatomy") / name
+    table = pd.read_csv(path, keep_default_na=False)
+    table.attrs["path"] = str(path)
+    return table
+
+
+def _check_bones(table: pd.DataFrame, columns: list[str], key: str, segments: set[str]) -> None:
+    for col in columns:
+        bad = table.loc[~table[col].isin(segments), [key, col]]
+        if len(bad):
+            row = bad.iloc[0]
+            raise AnatomyError(f"{table.attrs['path']}: {row[key]} names bone '{row[col]}' ({col}), "
+                               f"which is not a segment of this patient ({len(bad)} such row(s))")
+
+
+def _check_directions(table: pd.DataFrame, columns: list[str], key: str) -> None:
+    for col in columns:
+        for name, spec in zip(table[key], table[col]):
+            parts = [p for p in str(spec).split("+") if p]
+            if spec != "" and any(p not in SIDES and p != "interosseous" for p in parts):
+                raise AnatomyError(f"{table.attrs['path']}: {name} has an unknown direction '{spec}' in {col}")
+
+
+def ligaments(segments: set[str] | None = None, folder: Path | None = None) -> pd.DataFrame:
+    """The ligament table: one row per ligament, its two bones, side, width/thickness and length bounds (mm)."""
+    t = _read("ligaments.csv", folder)
+    if t["ligament"].duplicated().any():
+        raise AnatomyError(f"{t.attrs['path']}: duplicate ligament names {list(t.ligament[t.ligament.duplicated()])}")
+    if segments is not None:
+        _check_bones(t, ["bone_a", "bone_b"], "ligament", segments)
+    _check_directions(t, ["side", "toward"], "ligament")
+    return t
+
+
+def tendons(segments: set[str] | None = None, folder: Path | None = None) -> pd.DataFrame:
+    """The tendon table (Table II force at 683 N, insertion bone, side and radius)."""
+    t = _read("tendons.csv", folder)
+    if segments is not None:
+        _check_bones(t, ["insertion_bone"], "tendon", segments)
+    _check_directions(t, ["insertion_side", "insertion_extreme"], "tendon")
+    return t
+
+
+def tendon_waypoints(segments: set[str] | None = None, folder: Path | None = None) -> pd.DataFrame:
+    """Pulley and waypoint landmarks of each tendon, in order from the insertion toward the shank."""
+    t = _read("tendon_waypoints.csv", folder).sort_values(["tendon", "order"], kind="stable")
+    t.attrs["path"] = str(Path(folder or paths.DATA / "anatomy") / "tendon_waypoints.csv")
+    if segments is not None:
+        _check_bones(t, ["bone"], "tendon", segments)
+    _check_directions(t, ["extreme", "offset_direction"], "tendon")
+    return t
+
+
+def fascia(segments: set[str] | None = None, folder: Path | None = None) -> pd.DataFrame:
+    """The plantar-fascia bands: origin on the calcaneal tuberosity, insertion bone, width and thickness (mm)."""
+    t = _read("fascia.csv", folder)
+    if segments is not None:
+        _check_bones(t, ["origin_bone", "insertion_bone"], "band", segments)
+    _check_directions(t, ["origin_extreme"], "band")
+    return t

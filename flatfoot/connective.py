@@ -1,0 +1,683 @@
+"""Ligaments, tendons and the plantar fascia as closed 3-D volumes on the bone surfaces (paper §II.B).
+
+Each structure is a closed surface whose end faces are whole faces of its bones (``attachments.Patch``), so it
+shares those nodes with the bones in the volume mesh, and whose other faces run through soft tissue:
+
+* a **strap** (dorsal, plantar, medial, lateral, anterior or posterior ligaments; fascia bands): a sheet made of the
+  two patches and a bridge between them, lifted clear of every bone and earlier structure along the side
+  direction ``n``, thickened by the ligament's thickness (``lofts.prism``);
+* a **plug** (interosseous ligaments): the two facing patches joined across the joint gap (``lofts.zipper_loops``);
+* a **tube** (tendons): from the insertion patch along a path found through the soft tissue past the pulley
+  landmarks up to just below the shank cut (``routing.route``).
+
+Structures are built in the order ligaments → tendons → fascia, each one becoming an obstacle for the next, and
+every one is checked afterwards (closed, no bone crossed, no structure crossed, inside the skin) with the exact
+triangle–triangle test of ``intersect.py``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+import trimesh
+from scipy.spatial import cKDTree
+
+from . import anatomy, attachments, intersect, levelset, lofts, routing
+from .attachments import AttachmentError, Obstacles, Patch
+from .frame import FootAxes, plantar_frame
+
+
+class ConnectiveError(ValueError):
+    """A structure whose rule cannot be satisfied on this patient; names the structure and the reason."""
+
+
+@dataclass(frozen=True)
+class ConnectiveParams:
+    """Rule parameters (mm at the reference foot length; all scaled with the patient's foot length)."""
+
+    clearance_mm: float = 0.6  #: free soft tissue between a structure's free faces and bones or other structures
+    skin_clearance_mm: float = 1.0  #: soft tissue kept between a structure and the skin
+    row_spacing_mm: float = 3.5  #: spacing of the bridge rows of a strap (about the bone surfaces' edge length)
+    edge_row_mm: float = 2.0  #: the first and last bridge rows lie this far from the patches
+    terrain_sample_mm: float = 0.7  #: spacing of the obstacle samples a strap's bridge is raised over
+    lift_search_mm: float = 15.0  #: how far above a bridge row obstacles are looked for
+    nearest_slack_mm: float = 4.0  #: tolerance on the closest distance within which ``toward`` chooses the pair
+    max_plug_gap_mm: float = 8.0  #: interosseous ligaments span at most this joint gap
+    min_thickness_fraction: float = 0.5  #: a strap may thin to this fraction of its thickness under thin skin
+    attempts: int = 24  #: candidate placements tried per structure before giving up
+    min_facing_cos: float = 0.3  #: patch faces face the side direction at least this much (normal · n)
+    min_patch_separation_mm: float = 8.0  #: a strap's two attachment vertices lie this far apart across n
+    tendon: routing.RouteParams = field(default_factory=routing.RouteParams)
+
+
+@dataclass
+class Structure:
+    name: str
+    kind: str  #: ligament | tendon | fascia
+    shape: str  #: strap | plug | tube
+    bones: tuple[str, ...]
+    patches: list[Patch]
+    mesh: trimesh.Trimesh
+    length_mm: float
+    centreline: np.ndarray  #: (k, 3) points from the first attachment to the other end (mm)
+    patch_ranges: tuple[tuple[int, int], ...] = ()  #: vertex ranges of ``mesh`` copied from each patch's bone
+    end_direction: np.ndarray | None = None  #: tendons: unit pull direction at the proximal end
+    end_vertices: np.ndarray | None = None  #: tendons: indices of the proximal end-face vertices in ``mesh``
+
+
+@dataclass
+class ConnectiveTissue:
+    structures: dict[str, Structure]
+    axes: FootAxes
+    scale: float
+    table: pd.DataFrame
+    summary: dict
+
+
+def foot_scale(bones: dict[str, trimesh.Trimesh], axes: FootAxes) -> float:
+    """Patient foot length / the reference foot length of the anatomy tables."""
+    return foot_length(bones, axes) / anatomy.REFERENCE_FOOT_LENGTH_MM
+
+
+def foot_length(bones: dict[str, trimesh.Trimesh], axes: FootAxes) -> float:
+    """Heel-to-toe length (mm) of the foot bones (all segments but tibia and fibula) along the plantar frame."""
+    s = np.concatenate([axes.lengths(m.vertices) for n, m in bones.items() if n not in ("tibia", "fibula")])
+    return float(s.max() - s.min())
+
+
+def _patch_mesh_vertices(mesh: trimesh.Trimesh, patch: Patch) -> tuple[np.ndarray, np.ndarray]:
+    """The patch's vertex ids (bone numbering) and its faces renumbered into them."""
+    ids = np.unique(mesh.faces[patch.faces])
+    local = np.searchsorted(ids, mesh.faces[patch.faces])
+    return ids, local
+
+
+def _chart(n: np.ndarray, pa: np.ndarray, pb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    d = pb - pa
+    d = d - (d @ n) * n
+    if np.linalg.norm(d) < 1e-9:
+        d = np.cross(n, [1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.cross(n, [0.0, 1.0, 0.0])
+    d /= np.linalg.norm(d)
+    return d, np.cross(n, d)
+
+
+def _raise_over(verts: np.ndarray, tris: np.ndarray, movable: np.ndarray, n: np.ndarray, d: np.ndarray,
+                e: np.ndarray, terrain: np.ndarray, clearance: float, window: float, passes: int = 6) -> np.ndarray:
+    """Raise the movable vertices of a height-field sheet (along ``n``) until the sheet lies ``clearance`` above
+    every terrain point under it that is not more than ``window`` above it (points higher up are overhangs).
+
+    Each terrain point inside a triangle asks for the smallest change of the triangle's movable heights that lifts
+    the sheet there enough (Δz_k = need · w_k / Σ w_j², w the barycentric weights of the movable vertices; points
+    where Σ w_j² < 0.1, beside a fixed patch edge, are left to the crossing test); each vertex takes the largest
+    request, and rises at most ``window`` in all.
+    """
+    x = verts.copy()
+    if not len(terrain) or not len(tris):
+        return x
+    from matplotlib.tri import Triangulation  # noqa: PLC0415
+
+    uv = np.c_[x @ d, x @ e]
+    try:
+        finder = Triangulation(uv[:, 0], uv[:, 1], triangles=tris).get_trifinder()
+        ti = finder(terrain @ d, terrain @ e)
+    except (ValueError, RuntimeError):  # overlapping triangles: not a height field; the crossing test decides
+        return x
+    pi = np.flatnonzero(ti >= 0)
+    ti = ti[pi]
+    if not len(pi):
+        return x
+    V = tris[ti]
+    a, b, c = uv[V[:, 0]], uv[V[:, 1]], uv[V[:, 2]]
+    v0, v1, r = b - a, c - a, np.c_[terrain[pi] @ d, terrain[pi] @ e] - a
+    den = v0[:, 0] * v1[:, 1] - v0[:, 1] * v1[:, 0]
+    w1 = (r[:, 0] * v1[:, 1] - r[:, 1] * v1[:, 0]) / den
+    w2 = (v0[:, 0] * r[:, 1] - v0[:, 1] * r[:, 0]) / den
+    W = np.c_[1.0 - w1 - w2, w1, w2]
+    tz = terrain[pi] @ n
+    z0 = np.einsum("ij,ij->i", W, (x @ n)[V])  # overhangs are judged against the sheet before raising
+    below = tz < z0 + window
+    W, V, tz = W[below], V[below], tz[below]
+    Wm = W * movable[V]
+    norm = (Wm ** 2).sum(axis=1)
+    fixable = norm > 0.1  # next to the fixed patch edges raising the rows cannot help
+    W, V, tz, Wm, norm = W[fixable], V[fixable], tz[fixable], Wm[fixable], norm[fixable]
+    total = np.zeros(len(x))  # no vertex rises more than ``window`` in all
+    for _ in range(passes):
+        need = tz + clearance - np.einsum("ij,ij->i", W, (x @ n)[V])
+        ask = need > 1e-6
+        if not ask.any():
+            break
+        dz = need[ask, None] * Wm[ask] / norm[ask, None]
+        raise_ = np.zeros(len(x))
+        np.maximum.at(raise_, V[ask].ravel(), dz.ravel())
+        raise_ = np.minimum(raise_, window - total)
+        if raise_.max() <= 1e-9:
+            break
+        total += raise_
+        x += raise_[:, None] * n
+    return x
+
+
+def _bridge_outline(uv: np.ndarray, na: int) -> tuple[list[int], list[int], int, int, int, int]:
+    """Where two patch outlines (points ``uv[:na]`` of a, the rest of b, each counter-clockwise) meet their
+    common convex hull: the inner arcs (a's from its top hull vertex down to its bottom one, b's from bottom to
+    top, both against their loops' direction) and the hull's two bridging edges a_i→b_j (bottom), b_k→a_l (top)."""
+    from scipy.spatial import ConvexHull  # noqa: PLC0415
+
+    hull = ConvexHull(uv).vertices  # counter-clockwise
+    is_a = hull < na
+    k = len(hull)
+    up = [i for i in range(k) if is_a[i] and not is_a[(i + 1) % k]]
+    down = [i for i in range(k) if not is_a[i] and is_a[(i + 1) % k]]
+    if len(up) != 1 or len(down) != 1:
+        raise ValueError("its two attachment patches wrap around each other")
+    ai, bj = int(hull[up[0]]), int(hull[(up[0] + 1) % k])
+    bk, al = int(hull[down[0]]), int(hull[(down[0] + 1) % k])
+    nb = len(uv) - na
+    arc_a = [al]
+    while arc_a[-1] != ai:  # backward along a's loop from a_l to a_i
+        arc_a.append((arc_a[-1] - 1) % na)
+    arc_b = [bj]
+    while arc_b[-1] != bk:  # backward along b's loop from b_j to b_k
+        arc_b.append(na + (arc_b[-1] - na - 1) % nb)
+    return arc_a, arc_b, ai, bj, bk, al
+
+
+def strap(bones: dict[str, trimesh.Trimesh], pa: Patch, pb: Patch, n: np.ndarray, thickness: float,
+          obstacles: Obstacles, skin: Obstacles, p: ConnectiveParams, scale: float):
+    """A strap between two patches facing ``n``, returning the solid, its centre line and the vertex ranges
+    copied from the two bones.
+
+    Seen along ``n`` the two patches lie side by side; their facing boundary arcs (where the patches meet their
+    common convex hull) are joined by rows of points across the gap — one ``edge_row_mm`` off each arc, the others
+    every ``row_spacing_mm`` — each lifted ``clearance_mm`` clear of every bone and earlier structure below it.
+    That sheet (patches + bridge) is a height field along n; it is thickened by ``thickness`` along n — thinner
+    (down to ``min_thickness_fraction``) where the skin is nearer than that plus ``skin_clearance_mm``.
+    """
+    ma, mb = bones[pa.bone], bones[pb.bone]
+    d, e = _chart(n, ma.vertices[pa.vertex], mb.vertices[pb.vertex])
+    ids_a, fa = _patch_mesh_vertices(ma, pa)
+    ids_b, fb = _patch_mesh_vertices(mb, pb)
+    xa, xb = ma.vertices[ids_a], mb.vertices[ids_b]
+    loop_a, loop_b = np.searchsorted(ids_a, pa.loop), np.searchsorted(ids_b, pb.loop)
+    ring = np.vstack([xa[loop_a], xb[loop_b]])
+    uv = np.c_[ring @ d, ring @ e]
+    na = len(loop_a)
+    if uv[:na, 0].max() >= uv[na:, 0].min():
+        raise ValueError("its two attachment patches overlap seen along its side direction")
+    arc_a, arc_b, ai, bj, bk, al = _bridge_outline(uv, na)
+    arc_a, arc_b = np.array(arc_a), np.array(arc_b)
+    ring_id = np.r_[loop_a, len(xa) + loop_b]  # ring position -> vertex of the sheet
+    A = ring[arc_a[::-1]]  # a's inner arc, bottom (a_i) to top (a_l)
+    B = ring[arc_b]  # b's inner arc, bottom (b_j) to top (b_k)
+    ida, idb = ring_id[arc_a[::-1]], ring_id[arc_b]
+    m = max(len(A), len(B))
+    ra, rb = lofts.resample(A, m), lofts.resample(B, m)
+    span = float(np.mean(np.linalg.norm(rb - ra, axis=1)))
+    edge = p.edge_row_mm * scale
+    if span > 2 * edge:  # a row just off each arc, then rows every row_spacing_mm between
+        inner = np.linspace(edge, span - edge, max(int(np.ceil((span - 2 * edge) / (p.row_spacing_mm * scale))), 1) + 1)
+        fractions = inner / span
+    elif span > 0.5 * edge:
+        fractions = np.array([0.5])
+    else:
+        fractions = np.array([])
+    rows = [(1 - f) * ra + f * rb for f in fractions]
+    verts = np.vstack([xa, xb] + rows)
+    offs = len(xa) + len(xb) + m * np.arange(len(rows))
+    chains = [ida] + [o + np.arange(m) for o in offs] + [idb]
+    bridge = []
+    for c0, c1 in zip(chains[:-1], chains[1:]):
+        P, Q = verts[c0], verts[c1]
+        bridge.append(np.r_[c0, c1][lofts.zipper(P, Q, lofts.arclength(P), lofts.arclength(Q))])
+    bridge = np.vstack(bridge)
+    if rows:
+        lo, hi = verts.min(0) - 2.0, verts.max(0) + 2.0
+        terrain = np.vstack([levelset.lattice_samples(m_, p.terrain_sample_mm * scale, lo, hi)[0]
+                             for m_ in obstacles.meshes.values()
+                             if not (np.any(m_.bounds[0] > hi) or np.any(m_.bounds[1] < lo))] + [np.zeros((0, 3))])
+        movable = np.zeros(len(verts))
+        movable[len(xa) + len(xb):] = 1.0
+        verts = _raise_over(verts, bridge, movable, n, d, e, terrain, p.clearance_mm * scale,
+                            p.lift_search_mm * scale / 3)
+        rows = [verts[o:o + m] for o in offs]
+    sheet = np.vstack([fa, fb + len(xa), bridge])
+    room = skin.first_hit(verts + 1e-3 * n, n, 4 * thickness + 10.0) - p.skin_clearance_mm * scale
+    if room.min() < p.min_thickness_fraction * thickness:
+        raise ValueError(f"has only {max(room.min(), 0.0):.1f} mm of soft tissue under the skin")
+    t = np.minimum(thickness, room)
+    solid = lofts.prism(verts, sheet, n, t)
+    line = np.vstack([xa[loop_a].mean(0)] + [r.mean(0) for r in rows] + [xb[loop_b].mean(0)]) + t.mean() / 2 * n
+    return solid, line, ((0, len(xa)), (len(xa), len(xa) + len(xb)))
+
+
+def plug(bones: dict[str, trimesh.Trimesh], pa: Patch, pb: Patch) -> tuple[trimesh.Trimesh, np.ndarray, int]:
+    """An interosseous ligament: two facing patches joined across the gap by one band."""
+    ma, mb = bones[pa.bone], bones[pb.bone]
+    ids_a, fa = _patch_mesh_vertices(ma, pa)
+    ids_b, fb = _patch_mesh_vertices(mb, pb)
+    xa, xb = ma.vertices[ids_a], mb.vertices[ids_b]
+    la, lb = np.searchsorted(ids_a, pa.loop), np.searchsorted(ids_b, pb.loop)
+    axis = xb[lb].mean(0) - xa[la].mean(0)
+    axis /= np.linalg.norm(axis)
+    # each loop runs counter-clockwise about its bone's outward normal: a's about +axis, b's about -axis
+    band = lofts.zipper_loops(xa[la], xb[lb[::-1]], axis)
+    idx = np.r_[la, len(xa) + lb[::-1]]
+    faces = np.vstack([fa, fb + len(xa), idx[band]])
+    solid = trimesh.Trimesh(np.vstack([xa, xb]), faces, process=False)
+    line = np.vstack([xa[la].mean(0), xb[lb].mean(0)])
+    return solid, line, ((0, len(xa)), (len(xa), len(xa) + len(xb)))
+
+
+def _orient(mesh: trimesh.Trimesh) -> trimesh.Trimesh | None:
+    """The closed, outward-oriented surface, or None if it is not closed."""
+    mesh.fix_normals()
+    if not mesh.is_watertight or not mesh.is_winding_consistent:
+        return None
+    if mesh.volume < 0:
+        mesh.invert()
+    return mesh
+
+
+class _Placer:
+    """Attachment bookkeeping (faces used per bone, so no two structures share a patch face) and the
+    generate-and-test loop: a rule ranks candidate attachments, the first whose structure is clean wins."""
+
+    def __init__(self, bones, skin, axes, obstacles, params, scale, overrides=None):
+        self.bones, self.skin, self.axes, self.obstacles = bones, skin, axes, obstacles
+        self.p, self.scale = params, scale
+        self.used = {b: np.zeros(len(m.faces), dtype=bool) for b, m in bones.items()}
+        self.overrides = {(r.structure, r.end): np.array([r.x_mm, r.y_mm, r.z_mm], float)
+                          for r in (overrides.itertuples() if overrides is not None else [])}
+        self.skin_obstacle = Obstacles({"skin": skin})
+
+    def candidates(self, bone: str, n: np.ndarray, clear: float) -> np.ndarray:
+        return attachments.free_candidates(self.bones[bone], bone, n, self.obstacles, self.skin, clear,
+                                           clear + self.p.skin_clearance_mm * self.scale, self.used[bone],
+                                           self.p.min_facing_cos)
+
+    def patch(self, bone: str, vertex: int, cand: np.ndarray, width: float, other: np.ndarray | None = None) -> Patch:
+        """The patch at ``vertex``; with ``other`` (the structure's other end), grown away from it."""
+        x = self.bones[bone].vertices[vertex]
+        away = None if other is None else (x - other) / max(np.linalg.norm(x - other), 1e-12)
+        return attachments.patch_at(self.bones[bone], bone, vertex, cand, width * self.scale, self.used[bone], away)
+
+    def commit(self, patches: list[Patch]) -> None:
+        for pt in patches:
+            self.used[pt.bone][pt.faces] = True
+
+    def override(self, name: str, end: str, bone: str, cand: np.ndarray) -> int | None:
+        """The candidate vertex nearest to a patient's explicit attachment point for (structure, end), if any."""
+        point = self.overrides.get((name, end))
+        if point is None:
+            return None
+        x = self.bones[bone].vertices
+        pool = cand if len(cand) else np.arange(len(x))
+        return int(pool[np.argmin(np.linalg.norm(x[pool] - point, axis=1))])
+
+    def facing(self, a: str, b: str) -> np.ndarray:
+        """Vertices of a whose faces look toward bone b across a gap of at most ``max_plug_gap_mm``."""
+        ma, mb = self.bones[a], self.bones[b]
+        gap = self.p.max_plug_gap_mm * self.scale
+        near, _, _ = trimesh.proximity.closest_point(mb, ma.vertices)
+        r = near - ma.vertices
+        dist = np.linalg.norm(r, axis=1)
+        u = r / np.maximum(dist, 1e-12)[:, None]
+        vf = ma.vertex_faces
+        cos = np.einsum("vkd,vd->vk", ma.face_normals[np.maximum(vf, 0)], u)
+        ok = np.where(vf >= 0, cos > 0.3, True).all(axis=1) & (dist <= gap)
+        taken = np.zeros(len(ma.vertices), dtype=bool)
+        taken[ma.faces[self.used[a]].ravel()] = True
+        ok &= ~np.where(vf >= 0, taken[ma.faces[np.maximum(vf, 0)]].any(axis=2), False).any(axis=1)
+        return np.flatnonzero(ok)
+
+    def problems(self, s: Structure) -> tuple[int, str]:
+        """Faces of the structure crossing itself, a bone or an earlier structure, and whether it leaves the skin."""
+        free = _free_part(s)
+        lo, hi = s.mesh.bounds
+        near = [m for m in self.obstacles.meshes.values()
+                if not (np.any(m.bounds[0] > hi + 1) or np.any(m.bounds[1] < lo - 1))]
+        k = intersect.crossing_faces(free, near)
+        if k:
+            return k, f"{k} faces cross a bone, another structure or itself"
+        ok, depth = _inside_skin(s.mesh, self.skin, 0.0)
+        if not ok:
+            return 1, f"reaches {-depth:.1f} mm outside the skin"
+        return 0, ""
+
+    def first_clean(self, name: str, attempts) -> Structure:
+        """Build the attempts in order; keep the first clean one (commit its patches), else raise naming why."""
+        reasons = []
+        for make in attempts:
+            try:
+                s = make()
+            except (AttachmentError, ValueError) as exc:
+                reasons.append(str(exc))
+                continue
+            if s is None:
+                reasons.append("its surface does not close")
+                continue
+            k, why = self.problems(s)
+            if k == 0:
+                self.commit(s.patches)
+                return s
+            reasons.append(why)
+        if not reasons:
+            raise ConnectiveError(f"{name}: no admissible attachment")
+        common = max(set(reasons), key=reasons.count)
+        raise ConnectiveError(f"{name}: none of {len(reasons)} placements is clean; most often it {common}")
+
+
+def _ligament(row, placer: _Placer) -> Structure:
+    name, a, b = row.ligament, row.bone_a, row.bone_b
+    p, scale, axes = placer.p, placer.scale, placer.axes
+    toward = anatomy.direction(axes, row.toward) if row.toward else None
+    width = float(row.width_mm)
+    plug_shape = row.side == "interosseous"
+    if plug_shape:
+        ca, cb = placer.facing(a, b), placer.facing(b, a)
+        what = f"faces of {{}} look toward {{}} within {p.max_plug_gap_mm * scale:.1f} mm"
+    else:
+        n = anatomy.direction(axes, row.side)
+        t = float(row.thickness_mm) * scale
+        clear = t + 2 * p.clearance_mm * scale
+        ca, cb = placer.candidates(a, n, clear), placer.candidates(b, n, clear)
+        what = f"free {row.side} face on {{}} ({clear:.1f} mm of soft tissue above it, toward {{}})"
+    if not len(ca) or not len(cb):
+        raise ConnectiveError(f"{name}: no " + what.format(*((a, b) if not len(ca) else (b, a))))
+    xa, xb = placer.bones[a].vertices, placer.bones[b].vertices
+    fixed_a, fixed_b = placer.override(name, "a", a, ca), placer.override(name, "b", b, cb)
+    if fixed_a is not None or fixed_b is not None:
+        pairs = [(fixed_a if fixed_a is not None else int(ca[np.argmin(np.linalg.norm(xa[ca] - xb[fixed_b], axis=1))]),
+                  fixed_b if fixed_b is not None else int(cb[np.argmin(np.linalg.norm(xb[cb] - xa[fixed_a], axis=1))]))]
+    else:
+        sep = None if plug_shape else n
+        pairs = [(int(ca[i]), int(cb[j])) for i, j in
+                 attachments.ranked_pairs(xa[ca], xb[cb], toward, p.nearest_slack_mm * scale, p.attempts, sep,
+                                          p.min_patch_separation_mm * scale)]
+
+    def attempt(va, vb):
+        def make():
+            pa, pb = placer.patch(a, va, ca, width, xb[vb]), placer.patch(b, vb, cb, width, xa[va])
+            if plug_shape:
+                mesh, line, ranges = plug(placer.bones, pa, pb)
+            else:
+                mesh, line, ranges = strap(placer.bones, pa, pb, n, t, placer.obstacles, placer.skin_obstacle,
+                                           p, scale)
+            mesh = _orient(mesh)
+            if mesh is None:
+                return None
+            return Structure(name, "ligament", "plug" if plug_shape else "strap", (a, b), [pa, pb], mesh,
+                             _polyline_length(line), line, ranges)
+        return make
+
+    return placer.first_clean(name, [attempt(va, vb) for va, vb in pairs])
+
+
+def _fascia(row, placer: _Placer) -> Structure:
+    name, a, b = row.band, row.origin_bone, row.insertion_bone
+    p, scale, axes = placer.p, placer.scale, placer.axes
+    n = anatomy.direction(axes, "plantar")
+    t = float(row.thickness_mm) * scale
+    clear = t + 2 * p.clearance_mm * scale
+    ca, cb = placer.candidates(a, n, clear), placer.candidates(b, n, clear)
+    if not len(ca) or not len(cb):
+        raise ConnectiveError(f"{name}: no free plantar face on {a if not len(ca) else b}")
+    xa, xb = placer.bones[a].vertices, placer.bones[b].vertices
+    # origin: the tuberosity's extreme point moved across the foot to this band's lane, nearest first;
+    # insertion: the proximal (posterior) end of the insertion bone's plantar side, farthest first
+    tip = xa[attachments.extreme_vertex(xa, ca, anatomy.direction(axes, row.origin_extreme))]
+    lane = tip + float(row.origin_offset_medial_mm) * scale * axes.medial
+    oa = ca[np.argsort(np.linalg.norm(xa[ca] - lane, axis=1), kind="stable")][:6]
+    ob = cb[np.argsort(-(xb[cb] @ -axes.long), kind="stable")][:6]
+    fixed_a, fixed_b = placer.override(name, "a", a, ca), placer.override(name, "b", b, cb)
+    oa = [fixed_a] if fixed_a is not None else oa
+    ob = [fixed_b] if fixed_b is not None else ob
+    pairs = sorted(((i, j) for i in range(len(oa)) for j in range(len(ob))), key=lambda ij: (ij[0] + ij[1], ij))
+
+    def attempt(va, vb):
+        def make():
+            pa = placer.patch(a, va, ca, float(row.width_mm), xb[vb])
+            pb = placer.patch(b, vb, cb, float(row.width_mm), xa[va])
+            mesh, line, ranges = strap(placer.bones, pa, pb, n, t, placer.obstacles, placer.skin_obstacle, p, scale)
+            mesh = _orient(mesh)
+            return None if mesh is None else Structure(name, "fascia", "strap", (a, b), [pa, pb], mesh,
+                                                       _polyline_length(line), line, ranges)
+        return make
+
+    return placer.first_clean(name, [attempt(int(oa[i]), int(ob[j])) for i, j in pairs[:p.attempts]])
+
+
+def _tendon(row, waypoints: pd.DataFrame, placer: _Placer, cut_point: np.ndarray, cut_normal: np.ndarray) -> Structure:
+    name, bone = row.tendon, row.insertion_bone
+    p, scale, axes = placer.p, placer.scale, placer.axes
+    n = anatomy.direction(axes, row.insertion_side)
+    r = float(row.radius_mm) * scale
+    clear = 2 * r + 2 * p.clearance_mm * scale
+    cand = placer.candidates(bone, n, clear)
+    if not len(cand):
+        raise ConnectiveError(f"{name}: no free {row.insertion_side} face on {bone} for its insertion")
+    x = placer.bones[bone].vertices
+    need = r + p.tendon.margin_mm * scale
+    lifts = r + 2 * p.clearance_mm * scale + np.arange(0, 6) * 0.5 * scale
+    room = np.column_stack([placer.obstacles.distance(x[cand] + h * n, 2 * need) >= need for h in lifts])
+    ok = room.any(axis=1)
+    if not ok.any():
+        raise ConnectiveError(f"{name}: no {row.insertion_side} face of {bone} has room for a {r:.1f} mm tendon")
+    fixed = placer.override(name, "a", bone, cand)
+    order = np.argsort(-(x[cand] @ anatomy.direction(axes, row.insertion_extreme)), kind="stable")
+    order = [i for i in order if ok[i]][:4]
+    if fixed is not None:
+        order = [int(np.flatnonzero(cand == fixed)[0])] if fixed in cand else order
+    marks = []
+    for w in waypoints.itertuples():
+        xw = placer.bones[w.bone].vertices
+        tip = xw[np.argmax(xw @ anatomy.direction(axes, w.extreme))]
+        marks.append(tip + float(w.offset_mm) * scale * anatomy.direction(axes, w.offset_direction))
+    mesh_b = placer.bones[bone]
+
+    def attempt(i, margin_factor):
+        def make():
+            patch = placer.patch(bone, int(cand[i]), cand, 2 * r / scale)
+            start = patch.centre(mesh_b) + lifts[int(np.argmax(room[i]))] * n
+            rp = dataclasses.replace(p.tendon, margin_mm=p.tendon.margin_mm * margin_factor)
+            try:
+                path = routing.route(start, marks, cut_point, cut_normal, r, placer.obstacles, placer.skin, rp, scale)
+            except routing.RouteError as exc:
+                raise ValueError(str(exc)) from exc
+            mesh, line, ranges, end = tube(mesh_b, patch, path, r, n, p.tendon.ring_vertices)
+            mesh = _orient(mesh)
+            if mesh is None:
+                return None
+            direction = line[-1] - line[-2]
+            return Structure(name, "tendon", "tube", (bone,), [patch], mesh, _polyline_length(line), line, ranges,
+                             direction / np.linalg.norm(direction), end)
+        return make
+
+    return placer.first_clean(name, [attempt(i, f) for f in (1.0, 2.0) for i in order])
+
+
+def tube(mesh_b: trimesh.Trimesh, patch: Patch, path: np.ndarray, r: float, n: np.ndarray,
+         k: int) -> tuple[trimesh.Trimesh, np.ndarray, int, np.ndarray]:
+    """A tendon: the insertion patch, rings of ``k`` points of radius ``r`` along ``path``, a flat end cap."""
+    ids, fpatch = _patch_mesh_vertices(mesh_b, patch)
+    xp = mesh_b.vertices[ids]
+    loop = np.searchsorted(ids, patch.loop)
+    tangents = np.gradient(path, axis=0)
+    tangents[0] = n  # the tube leaves the patch along the side normal
+    tangents /= np.linalg.norm(tangents, axis=1)[:, None]
+    # rotation-minimising frame along the path (parallel transport of the first normal)
+    e1 = np.cross(tangents[0], [1.0, 0.0, 0.0] if abs(tangents[0][0]) < 0.9 else [0.0, 1.0, 0.0])
+    e1 /= np.linalg.norm(e1)
+    ang = 2 * np.pi * np.arange(k) / k
+    rings = []
+    for tvec in tangents:
+        e1 = e1 - (e1 @ tvec) * tvec
+        e1 /= np.linalg.norm(e1)
+        e2 = np.cross(tvec, e1)
+        rings.append(np.cos(ang)[:, None] * e1 + np.sin(ang)[:, None] * e2)
+    ring_pts = [path[i] + r * rings[i] for i in range(len(path))]
+    verts = [xp] + ring_pts
+    offs = np.cumsum([0] + [len(v) for v in verts])
+    faces = [fpatch]
+    # patch loop (counter-clockwise seen from outside the bone = about +n) to the first ring (about +tangent)
+    band = lofts.zipper_loops(xp[loop], ring_pts[0], n)
+    faces.append(np.r_[loop, offs[1] + np.arange(k)][band])
+    j = np.arange(k)
+    for i in range(len(path) - 1):
+        a, b = offs[1 + i] + j, offs[2 + i] + j
+        faces.append(np.c_[a, np.roll(a, -1), np.roll(b, -1)])
+        faces.append(np.c_[a, np.roll(b, -1), b])
+    centre = len(np.vstack(verts))
+    last = offs[len(path)] + j
+    faces.append(np.c_[last, np.roll(last, -1), np.full(k, centre)])
+    pts = np.vstack(verts + [path[-1][None]])
+    mesh = trimesh.Trimesh(pts, np.vstack(faces), process=False)
+    line = np.vstack([xp[loop].mean(0), path])
+    return mesh, line, ((0, len(xp)),), np.r_[last, centre]
+
+
+def _polyline_length(line: np.ndarray) -> float:
+    return float(np.linalg.norm(np.diff(line, axis=0), axis=1).sum())
+
+
+def _inside_skin(mesh: trimesh.Trimesh, skin: trimesh.Trimesh, margin: float) -> tuple[bool, float]:
+    """Whether every vertex lies inside the skin, and the smallest depth (mm) below it."""
+    inside = skin.contains(mesh.vertices)
+    _, dist, _ = trimesh.proximity.closest_point(skin, mesh.vertices)
+    depth = np.where(inside, dist, -dist)
+    return bool(depth.min() >= margin), float(depth.min())
+
+
+def _free_part(s: Structure) -> trimesh.Trimesh:
+    """The structure without its patch faces (which coincide with bone faces by construction)."""
+    m = s.mesh
+    on_bone = np.zeros(len(m.faces), dtype=bool)
+    for lo, hi in s.patch_ranges:
+        on_bone |= np.all((m.faces >= lo) & (m.faces < hi), axis=1)
+    return trimesh.Trimesh(m.vertices, m.faces[~on_bone], process=False)
+
+
+def check(structures: dict[str, Structure], bones: dict[str, trimesh.Trimesh], skin: trimesh.Trimesh,
+          skin_margin_mm: float = 0.0) -> pd.DataFrame:
+    """Per structure: closed, faces crossing a bone, crossing another structure, depth inside the skin."""
+    rows = []
+    free = {n: _free_part(s) for n, s in structures.items()}
+    crossings = {n: 0 for n in structures}
+    names = list(structures)
+    for i, a in enumerate(names):
+        for b in names[i + 1:]:
+            if intersect.boxes_overlap(structures[a].mesh, structures[b].mesh):
+                k = intersect.intersecting_faces(free[a], free[b]) - intersect.intersecting_faces(free[a]) \
+                    - intersect.intersecting_faces(free[b])
+                if k > 0:
+                    crossings[a] += k
+                    crossings[b] += k
+    for name, s in structures.items():
+        bone_hits = sum(intersect.intersecting_faces(free[name], m) - intersect.intersecting_faces(m)
+                        for bn, m in bones.items() if intersect.boxes_overlap(s.mesh, m))
+        own = intersect.intersecting_faces(free[name])
+        ok_skin, depth = _inside_skin(s.mesh, skin, skin_margin_mm)
+        rows.append({"structure": name, "closed": bool(s.mesh.is_watertight and s.mesh.is_winding_consistent),
+                     "self_intersecting_faces": own, "bone_crossing_faces": bone_hits,
+                     "structure_crossing_faces": crossings[name], "skin_depth_mm": depth, "inside_skin": ok_skin})
+    return pd.DataFrame(rows).set_index("structure")
+
+
+def table(structures: dict[str, Structure]) -> pd.DataFrame:
+    """Per structure: kind, bones, length (mm), mean cross-section (mm²), volume (mm³), patch faces."""
+    rows = []
+    for s in structures.values():
+        vol = float(s.mesh.volume)
+        rows.append({"structure": s.name, "kind": s.kind, "shape": s.shape, "bones": " – ".join(s.bones),
+                     "length_mm": s.length_mm, "mean_cross_section_mm2": vol / s.length_mm if s.length_mm else np.nan,
+                     "volume_mm3": vol, "patch_faces": " / ".join(str(len(p.faces)) for p in s.patches),
+                     "nodes": len(s.mesh.vertices), "faces": len(s.mesh.faces)})
+    return pd.DataFrame(rows).set_index("structure")
+
+
+def build(bones: dict[str, trimesh.Trimesh], skin: trimesh.Trimesh, cut_point: np.ndarray, cut_normal: np.ndarray,
+          body_weight_N: float, params: ConnectiveParams | None = None, overrides: pd.DataFrame | None = None,
+          folder=None, strict: bool = True, verbose: bool = True) -> ConnectiveTissue:
+    """All ligaments, tendons and fascia bands of the tables on these (chapter-1) surfaces.
+
+    ``overrides`` (optional, from the patient folder's ``attachments.csv``): rows ``structure, end, x_mm, y_mm,
+    z_mm`` placing that end's attachment at the bone vertex nearest to the point. Raises
+    :class:`ConnectiveError` naming the structure whose rule cannot be met; with ``strict=False`` such structures
+    are left out and listed with the reason in ``summary["failed"]`` instead.
+    """
+    from . import loads  # noqa: PLC0415
+
+    p = params or ConnectiveParams()
+    t0 = time.perf_counter()
+    axes = plantar_frame(bones)
+    scale = foot_scale(bones, axes)
+    segs = set(bones)
+    ligs, tens, ways, fas = (anatomy.ligaments(segs, folder), anatomy.tendons(segs, folder),
+                             anatomy.tendon_waypoints(segs, folder), anatomy.fascia(segs, folder))
+    obstacles = Obstacles(bones)
+    placer = _Placer(bones, skin, axes, obstacles, p, scale, overrides)
+    out: dict[str, Structure] = {}
+
+    failed: dict[str, str] = {}
+
+    def add(make, *args) -> None:
+        try:
+            s = make(*args)
+        except ConnectiveError as exc:
+            if strict:
+                raise
+            failed[args[0].ligament if hasattr(args[0], "ligament") else
+                   getattr(args[0], "tendon", getattr(args[0], "band", "?"))] = str(exc)
+            return
+        out[s.name] = s
+        obstacles.add(s.name, s.mesh)
+
+    # deepest first: interosseous plugs, then straps between the closest bones, the longest spans last
+    gaps = {}
+    for r in ligs.itertuples():
+        key = (r.bone_a, r.bone_b)
+        if key not in gaps:
+            gaps[key] = float(cKDTree(bones[r.bone_b].vertices).query(bones[r.bone_a].vertices)[0].min())
+    order = sorted(ligs.itertuples(), key=lambda r: (r.side != "interosseous", gaps[(r.bone_a, r.bone_b)]))
+    for row in order:
+        add(_ligament, row, placer)
+    out = {name: out[name] for name in ligs.ligament if name in out}  # table order
+    _log(f"{len(ligs)} ligaments", t0, verbose)
+    cut_normal = np.asarray(cut_normal, float) / np.linalg.norm(cut_normal)
+    for row in tens.itertuples():
+        add(_tendon, row, ways[ways.tendon == row.tendon], placer, np.asarray(cut_point, float), cut_normal)
+    _log(f"{len(tens)} tendons", t0, verbose)
+    for row in fas.itertuples():
+        add(_fascia, row, placer)
+    _log(f"{len(fas)} fascia bands", t0, verbose)
+    checks = check(out, bones, skin)
+    tab = table(out).join(checks)
+    _log("checked", t0, verbose)
+    forces = loads.scaled_tendon_forces(body_weight_N)
+    lig = tab[tab.kind == "ligament"]
+    summary = {
+        "n_ligaments": int((tab.kind == "ligament").sum()),
+        "n_tendons": int((tab.kind == "tendon").sum()),
+        "n_fascia_bands": int((tab.kind == "fascia").sum()),
+        "ligament_length_min_mm": float(lig.length_mm.min()),
+        "ligament_length_max_mm": float(lig.length_mm.max()),
+        "n_intersections": int((tab.self_intersecting_faces + tab.bone_crossing_faces).sum()
+                               + tab.structure_crossing_faces.sum() // 2),
+        "tendon_force_total_N": float(sum(forces[n] for n in tens.tendon)),
+        "body_weight_N": float(body_weight_N),
+        "foot_scale": scale,
+        "n_failed": len(failed),
+        "failed": failed,
+        "connective_time_s": time.perf_counter() - t0,
+    }
+    return ConnectiveTissue(out, axes, scale, tab, summary)
+
+
+def _log(msg: str, t0: float, verbose: bool) -> None:
+    if verbose:
+        print(f"[connective {time.perf_counter() - t0:6.1f} s] {msg}", flush=True)

@@ -1,0 +1,188 @@
+"""Tendon paths through the soft tissue: shortest paths on a voxel grid of the free space (paper §II.B, Fig. 2).
+
+The free space for a tendon of radius r is every grid point inside the skin by more than r + ``skin_margin_mm``
+and outside every bone and earlier structure by more than r + ``margin_mm`` (inside/outside from the nearest
+surface sample's face normal). A path runs from the insertion through each landmark (snapped to the nearest free
+point) to the top of the free space under the shank cut, by Dijkstra's algorithm on the 26-neighbour graph, is
+smoothed, and is continued straight along the cut normal to ``end_gap_mm`` below the cut plane.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from scipy import ndimage
+from scipy.sparse.csgraph import dijkstra
+from scipy.spatial import cKDTree
+
+from . import levelset
+
+
+class RouteError(ValueError):
+    """No path through the free soft tissue."""
+
+
+@dataclass(frozen=True)
+class RouteParams:
+    voxel_mm: float = 1.25  #: grid spacing
+    margin_mm: float = 0.6  #: free tissue between a tendon and bones / other structures
+    skin_margin_mm: float = 1.0  #: free tissue between a tendon and the skin
+    box_margin_mm: float = 20.0  #: the grid reaches this far beyond the insertion and landmarks
+    ring_spacing_mm: float = 4.0  #: distance between the rings of the tendon's tube
+    ring_vertices: int = 6
+    end_gap_mm: float = 1.0  #: the tube ends this far below the shank cut plane
+    smoothing_passes: int = 8
+
+
+def _samples(meshes, lo, hi, step):
+    """Fine samples (with their face normals) on the surfaces near the box, and every vertex (with its vertex
+    normal) of those surfaces: the fine ones give distances near a surface, the coarse ones the side far away."""
+    pts, nrm, vx, vn = [], [], [], []
+    for m in meshes:
+        b = m.bounds
+        if np.any(b[0] > hi) or np.any(b[1] < lo):
+            continue
+        x, f = levelset.lattice_samples(m, step, lo, hi)
+        pts.append(x)
+        nrm.append(m.face_normals[f])
+        vx.append(m.vertices)
+        vn.append(m.vertex_normals)
+    if not pts:
+        return None
+    return cKDTree(np.vstack(pts)), np.vstack(nrm), cKDTree(np.vstack(vx)), np.vstack(vn)
+
+
+def _signed(samples, P, cap):
+    """Distance to the nearest surface (≥ cap where it is farther) and whether P lies outside it."""
+    if samples is None:
+        return np.full(len(P), np.inf), np.ones(len(P), dtype=bool)
+    fine, fine_n, coarse, coarse_n = samples
+    d, i = fine.query(P, distance_upper_bound=cap, workers=-1)
+    near = np.isfinite(d)
+    outside = np.empty(len(P), dtype=bool)
+    ii = i[near]
+    outside[near] = np.einsum("ij,ij->i", P[near] - fine.data[ii], fine_n[ii]) > 0
+    _, j = coarse.query(P[~near], workers=-1)
+    outside[~near] = np.einsum("ij,ij->i", P[~near] - coarse.data[j], coarse_n[j]) > 0
+    return np.where(near, d, cap), outside
+
+
+def _graph(free: np.ndarray, spacing: float) -> tuple[sp.csr_matrix, np.ndarray]:
+    """26-neighbour graph of the free voxels (edge weight = step length) and the voxel id of each node."""
+    ids = np.flatnonzero(free.ravel())
+    node = -np.ones(free.size, dtype=np.int64)
+    node[ids] = np.arange(len(ids))
+    shape = np.array(free.shape)
+    ijk = np.column_stack(np.unravel_index(ids, free.shape))
+    rows, cols, w = [], [], []
+    for off in np.array(np.meshgrid([-1, 0, 1], [-1, 0, 1], [-1, 0, 1], indexing="ij")).reshape(3, -1).T:
+        if tuple(off) <= (0, 0, 0):  # each undirected edge once
+            continue
+        nb = ijk + off
+        ok = np.all((nb >= 0) & (nb < shape), axis=1)
+        tgt = node[np.ravel_multi_index(nb[ok].T, free.shape)]
+        good = tgt >= 0
+        rows.append(np.arange(len(ids))[ok][good])
+        cols.append(tgt[good])
+        w.append(np.full(good.sum(), spacing * np.linalg.norm(off)))
+    r, c, ww = np.concatenate(rows), np.concatenate(cols), np.concatenate(w)
+    g = sp.coo_matrix((ww, (r, c)), shape=(len(ids), len(ids))).tocsr()
+    return g, ids
+
+
+def _without_loops(path: np.ndarray, tol: float) -> np.ndarray:
+    """The path with every detour cut out: from each point jump to the last later point within ``tol`` of it
+    (a leg that runs to a landmark and back the same way leaves a spike otherwise)."""
+    keep, i = [0], 0
+    while i < len(path) - 1:
+        near = np.flatnonzero(np.linalg.norm(path[i + 1:] - path[i], axis=1) <= tol)
+        i = i + 1 + (int(near[-1]) if len(near) else 0)
+        keep.append(i)
+    return path[keep]
+
+
+def _smooth(path: np.ndarray, passes: int) -> np.ndarray:
+    p = path.copy()
+    for _ in range(passes):
+        p[1:-1] = 0.25 * p[:-2] + 0.5 * p[1:-1] + 0.25 * p[2:]
+    return p
+
+
+def _resample(path: np.ndarray, step: float) -> np.ndarray:
+    s = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))]
+    n = max(int(np.ceil(s[-1] / step)), 1)
+    t = np.linspace(0.0, s[-1], n + 1)
+    return np.column_stack([np.interp(t, s, path[:, k]) for k in range(3)])
+
+
+def route(start: np.ndarray, landmarks: list[np.ndarray], cut_point: np.ndarray, cut_normal: np.ndarray,
+          radius: float, obstacles, skin, params: RouteParams, scale: float = 1.0) -> np.ndarray:
+    """Centre line (points ``ring_spacing_mm`` apart) from ``start`` via the landmarks to just under the cut."""
+    h = params.voxel_mm * scale
+    keep_out = radius + params.margin_mm * scale
+    keep_in = radius + params.skin_margin_mm * scale
+    end_depth = params.end_gap_mm * scale
+    top = [start] + list(landmarks)
+    last = top[-1]
+    foot_on_cut = last - ((last - cut_point) @ cut_normal) * cut_normal
+    pts = np.vstack(top + [foot_on_cut])
+    lo = pts.min(0) - params.box_margin_mm * scale
+    hi = pts.max(0) + params.box_margin_mm * scale
+    dims = np.ceil((hi - lo) / h).astype(int) + 1
+    P = levelset.grid_points(lo, h, dims).reshape(-1, 3)
+    below = (P - cut_point) @ cut_normal < -end_depth
+    d_obs, out_obs = _signed(_samples(obstacles.meshes.values(), lo, hi, h / 3), P, keep_out + 2 * h)
+    d_skin, out_skin = _signed(_samples([skin], lo, hi, h / 3), P, keep_in + 2 * h)
+    free = below & out_obs & (d_obs >= keep_out) & ~out_skin & (d_skin >= keep_in)
+    free = free.reshape(dims)
+    labels, _ = ndimage.label(free, structure=np.ones((3, 3, 3)))
+    flat = labels.ravel()
+    fp = np.flatnonzero(flat)
+    if not len(fp):
+        raise RouteError(f"no free soft tissue of radius {radius:.1f} mm around the insertion")
+    tree_free = cKDTree(P[fp])
+    _, i0 = tree_free.query(start)
+    comp = flat[fp[i0]]
+    if np.linalg.norm(P[fp[i0]] - start) > 4 * h + keep_out:
+        raise RouteError(f"the insertion lies {np.linalg.norm(P[fp[i0]] - start):.1f} mm from any free soft tissue")
+    region = flat == comp
+    g, ids = _graph(region.reshape(dims), h)
+    node_of = -np.ones(region.size, dtype=np.int64)
+    node_of[ids] = np.arange(len(ids))
+    tree_region = cKDTree(P[ids])
+    path_nodes = [int(tree_region.query(start)[1])]
+    for mark in landmarks:
+        path_nodes.append(int(tree_region.query(mark)[1]))
+    heights = (P[ids] - cut_point) @ cut_normal
+    targets = np.flatnonzero(heights >= heights.max() - 1.5 * h)
+    legs = []
+    for k in range(len(path_nodes)):
+        src = path_nodes[k]
+        dist, pred = dijkstra(g, directed=False, indices=src, return_predecessors=True)
+        if k + 1 < len(path_nodes):
+            dst = path_nodes[k + 1]
+        else:
+            dst = int(targets[np.argmin(dist[targets])])
+        if not np.isfinite(dist[dst]):
+            to = f"landmark {k + 1}" if k + 1 < len(path_nodes) else "the shank cut"
+            raise RouteError(f"no free path of radius {radius:.1f} mm to {to}")
+        leg = [dst]
+        while leg[-1] != src:
+            leg.append(int(pred[leg[-1]]))
+        legs.append(P[ids[np.array(leg[::-1])]])
+    path = np.vstack([start[None]] + [leg if i == 0 else leg[1:] for i, leg in enumerate(legs)])
+    path = _without_loops(path, 1.01 * np.sqrt(3) * h)
+    if heights[path_nodes[0]] >= heights.max() - 1.5 * h and len(path) < 2:
+        raise RouteError("the insertion is already at the cut")
+    end = path[-1]
+    rise = -end_depth - (end - cut_point) @ cut_normal
+    tail = end + np.linspace(0.0, rise, max(int(np.ceil(rise / h)), 1) + 1)[1:, None] * cut_normal
+    path = _smooth(np.vstack([path, tail]), params.smoothing_passes)
+    out = _resample(path, params.ring_spacing_mm * scale)
+    # the last ring lies in a plane parallel to the cut: end with a straight piece along the cut normal
+    while len(out) > 2 and -end_depth - (out[-2] - cut_point) @ cut_normal < 0.5 * h:
+        out = np.delete(out, -2, axis=0)
+    out[-1] = out[-2] + (-end_depth - (out[-2] - cut_point) @ cut_normal) * cut_normal
+    return out
