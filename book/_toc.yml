@@ -3,4 +3,5 @@ root: intro
 chapters:
   - file: executed/00_patient
   - file: executed/01_surface_meshes
+  - file: executed/02_connective_tissue
   - file: executed/04_fe_formulation

@@ -470,7 +470,7 @@ def _tendon(row, waypoints: pd.DataFrame, placer: _Placer, cut_point: np.ndarray
         raise ConnectiveError(f"{name}: no {row.insertion_side} face of {bone} has room for a {r:.1f} mm tendon")
     fixed = placer.override(name, "a", bone, cand)
     order = np.argsort(-(x[cand] @ anatomy.direction(axes, row.insertion_extreme)), kind="stable")
-    order = [i for i in order if ok[i]][:4]
+    order = [i for i in order if ok[i]][:3]
     if fixed is not None:
         order = [int(np.flatnonzero(cand == fixed)[0])] if fixed in cand else order
     marks = []
@@ -486,7 +486,8 @@ def _tendon(row, waypoints: pd.DataFrame, placer: _Placer, cut_point: np.ndarray
             start = patch.centre(mesh_b) + lifts[int(np.argmax(room[i]))] * n
             rp = dataclasses.replace(p.tendon, margin_mm=p.tendon.margin_mm * margin_factor)
             try:
-                path = routing.route(start, marks, cut_point, cut_normal, r, placer.obstacles, placer.skin, rp, scale)
+                path = routing.route(start, marks, cut_point, cut_normal, r, placer.obstacles, placer.skin, rp, scale,
+                                     np.vstack([axes.long, axes.medial, axes.up]))
             except routing.RouteError as exc:
                 raise ValueError(str(exc)) from exc
             mesh, line, ranges, end = tube(mesh_b, patch, path, r, n, p.tendon.ring_vertices)
@@ -511,7 +512,8 @@ def tube(mesh_b: trimesh.Trimesh, patch: Patch, path: np.ndarray, r: float, n: n
     tangents[0] = n  # the tube leaves the patch along the side normal
     tangents /= np.linalg.norm(tangents, axis=1)[:, None]
     # rotation-minimising frame along the path (parallel transport of the first normal)
-    e1 = np.cross(tangents[0], [1.0, 0.0, 0.0] if abs(tangents[0][0]) < 0.9 else [0.0, 1.0, 0.0])
+    e1 = xp[loop[0]] - path[0]  # from the patch, so the rings do not depend on the scene's orientation
+    e1 -= (e1 @ tangents[0]) * tangents[0]
     e1 /= np.linalg.norm(e1)
     ang = 2 * np.pi * np.arange(k) / k
     rings = []
@@ -681,3 +683,26 @@ def build(bones: dict[str, trimesh.Trimesh], skin: trimesh.Trimesh, cut_point: n
 def _log(msg: str, t0: float, verbose: bool) -> None:
     if verbose:
         print(f"[connective {time.perf_counter() - t0:6.1f} s] {msg}", flush=True)
+
+
+def save(ct: ConnectiveTissue, folder, forces_N: dict[str, float] | None = None) -> dict:
+    """Write each structure (``structures/<name>.ply``, double precision), the table (``structures.csv``), the
+    attachment patches as bone face indices (``attachments.json``) and the tendon loading data (``tendons.json``:
+    end-face vertex indices, pull direction, force in N) to ``folder``."""
+    import json  # noqa: PLC0415
+    from pathlib import Path  # noqa: PLC0415
+
+    from . import atomic, surface_io  # noqa: PLC0415
+
+    folder = Path(folder)
+    paths_ = surface_io.write_surfaces(folder / "structures", {n: s.mesh for n, s in ct.structures.items()})
+    atomic.write_text(folder / "structures.csv", ct.table.round(9).to_csv(float_format="%.6g"))
+    patches = {n: [{"bone": pt.bone, "vertex": int(pt.vertex), "faces": [int(f) for f in pt.faces]}
+                   for pt in s.patches] for n, s in ct.structures.items()}
+    atomic.write_text(folder / "attachments.json", json.dumps(patches, indent=1) + "\n")
+    tendons = {n: {"end_vertices": [int(v) for v in s.end_vertices],
+                   "direction": [round(float(x), 12) for x in s.end_direction],
+                   "force_N": None if forces_N is None else round(float(forces_N[n]), 9)}
+               for n, s in ct.structures.items() if s.kind == "tendon"}
+    atomic.write_text(folder / "tendons.json", json.dumps(tendons, indent=1) + "\n")
+    return paths_

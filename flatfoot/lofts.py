@@ -82,19 +82,21 @@ def zipper(p: np.ndarray, q: np.ndarray, sp: np.ndarray, sq: np.ndarray) -> np.n
     return np.array(out, dtype=np.int64).reshape(-1, 3)
 
 
-def _angles(points: np.ndarray, centre: np.ndarray, axis: np.ndarray) -> np.ndarray:
-    e1 = np.cross(axis, [1.0, 0.0, 0.0])
-    if np.linalg.norm(e1) < 0.1:
-        e1 = np.cross(axis, [0.0, 1.0, 0.0])
+def _angles(points: np.ndarray, centre: np.ndarray, axis: np.ndarray, ref: np.ndarray) -> np.ndarray:
+    """Angle of each point about ``axis`` through ``centre``, from the direction of ``ref`` (so the result does
+    not depend on how the scene is oriented)."""
+    e1 = ref - centre
+    e1 = e1 - (e1 @ axis) * axis
     e1 /= np.linalg.norm(e1)
     e2 = np.cross(axis, e1)
     r = points - centre
     return np.arctan2(r @ e2, r @ e1)
 
 
-def _loop_parameter(points: np.ndarray, centre: np.ndarray, axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _loop_parameter(points: np.ndarray, centre: np.ndarray, axis: np.ndarray,
+                    ref: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Order of a loop starting at its vertex of smallest angle, and its unwrapped angle in [0, 1)."""
-    a = _angles(points, centre, axis)
+    a = _angles(points, centre, axis, ref)
     if np.mean(np.diff(np.unwrap(a))) < 0:
         raise ValueError("loop runs clockwise about the axis")
     start = int(np.argmin(np.mod(a, 2 * np.pi)))
@@ -107,12 +109,12 @@ def _loop_parameter(points: np.ndarray, centre: np.ndarray, axis: np.ndarray) ->
 def zipper_loops(a: np.ndarray, b: np.ndarray, axis: np.ndarray) -> np.ndarray:
     """Triangles joining two closed loops that both run counter-clockwise about ``axis``; indices into a then b.
 
-    Each loop is cut at its vertex of smallest angle about the common centre and the two open chains (each
-    closed by repeating its first vertex) are stitched by angle.
+    Each loop is cut at its vertex of smallest angle about the common centre (measured from a's first vertex) and
+    the two open chains (each closed by repeating its first vertex) are stitched by angle.
     """
     centre = np.vstack([a, b]).mean(axis=0)
-    oa, ua = _loop_parameter(a, centre, axis)
-    ob, ub = _loop_parameter(b, centre, axis)
+    oa, ua = _loop_parameter(a, centre, axis, a[0])
+    ob, ub = _loop_parameter(b, centre, axis, a[0])
     ia, ib = np.r_[oa, oa[0]], np.r_[ob, ob[0]]
     sa, sb = np.r_[ua, 1.0], np.r_[ub, 1.0]
     tri = zipper(a[ia], b[ib], sa, sb)

@@ -36,20 +36,31 @@ class RouteParams:
     smoothing_passes: int = 8
 
 
+def _mesh_samples(mesh, step):
+    """Samples every ``step`` on the mesh with their face normals, and its vertices with their normals; kept in
+    ``mesh.metadata`` so that every route of one build samples each surface once."""
+    key = ("flatfoot_route_samples", round(float(step), 9))
+    if key not in mesh.metadata:
+        x, f = levelset.lattice_samples(mesh, step)
+        mesh.metadata[key] = (x, mesh.face_normals[f], np.asarray(mesh.vertices), np.asarray(mesh.vertex_normals))
+    return mesh.metadata[key]
+
+
 def _samples(meshes, lo, hi, step):
-    """Fine samples (with their face normals) on the surfaces near the box, and every vertex (with its vertex
+    """Fine samples (with their face normals) of the surfaces near the box, and every vertex (with its vertex
     normal) of those surfaces: the fine ones give distances near a surface, the coarse ones the side far away."""
     pts, nrm, vx, vn = [], [], [], []
     for m in meshes:
         b = m.bounds
         if np.any(b[0] > hi) or np.any(b[1] < lo):
             continue
-        x, f = levelset.lattice_samples(m, step, lo, hi)
-        pts.append(x)
-        nrm.append(m.face_normals[f])
-        vx.append(m.vertices)
-        vn.append(m.vertex_normals)
-    if not pts:
+        x, xn, v, n = _mesh_samples(m, step)
+        keep = np.all((x >= lo - 2 * step) & (x <= hi + 2 * step), axis=1)
+        pts.append(x[keep])
+        nrm.append(xn[keep])
+        vx.append(v)
+        vn.append(n)
+    if not pts or not sum(len(p) for p in pts):
         return None
     return cKDTree(np.vstack(pts)), np.vstack(nrm), cKDTree(np.vstack(vx)), np.vstack(vn)
 
@@ -118,8 +129,13 @@ def _resample(path: np.ndarray, step: float) -> np.ndarray:
 
 
 def route(start: np.ndarray, landmarks: list[np.ndarray], cut_point: np.ndarray, cut_normal: np.ndarray,
-          radius: float, obstacles, skin, params: RouteParams, scale: float = 1.0) -> np.ndarray:
-    """Centre line (points ``ring_spacing_mm`` apart) from ``start`` via the landmarks to just under the cut."""
+          radius: float, obstacles, skin, params: RouteParams, scale: float = 1.0,
+          basis: np.ndarray | None = None) -> np.ndarray:
+    """Centre line (points ``ring_spacing_mm`` apart) from ``start`` via the landmarks to just under the cut.
+
+    ``basis`` (rows: three orthonormal directions, e.g. the foot frame's long, medial and up axes) orients the grid,
+    so that the path does not depend on how the scan is oriented; without it the grid follows x, y, z."""
+    R = np.eye(3) if basis is None else np.asarray(basis, float)
     h = params.voxel_mm * scale
     keep_out = radius + params.margin_mm * scale
     keep_in = radius + params.skin_margin_mm * scale
@@ -127,14 +143,15 @@ def route(start: np.ndarray, landmarks: list[np.ndarray], cut_point: np.ndarray,
     top = [start] + list(landmarks)
     last = top[-1]
     foot_on_cut = last - ((last - cut_point) @ cut_normal) * cut_normal
-    pts = np.vstack(top + [foot_on_cut])
-    lo = pts.min(0) - params.box_margin_mm * scale
-    hi = pts.max(0) + params.box_margin_mm * scale
-    dims = np.ceil((hi - lo) / h).astype(int) + 1
-    P = levelset.grid_points(lo, h, dims).reshape(-1, 3)
+    pts = np.vstack(top + [foot_on_cut]) @ R.T  # grid coordinates
+    lo_g = pts.min(0) - params.box_margin_mm * scale
+    hi_g = pts.max(0) + params.box_margin_mm * scale
+    dims = np.ceil((hi_g - lo_g) / h).astype(int) + 1
+    P = levelset.grid_points(lo_g, h, dims).reshape(-1, 3) @ R  # world coordinates
+    lo, hi = P.min(0), P.max(0)
     below = (P - cut_point) @ cut_normal < -end_depth
-    d_obs, out_obs = _signed(_samples(obstacles.meshes.values(), lo, hi, h / 3), P, keep_out + 2 * h)
-    d_skin, out_skin = _signed(_samples([skin], lo, hi, h / 3), P, keep_in + 2 * h)
+    d_obs, out_obs = _signed(_samples(obstacles.meshes.values(), lo, hi, h / 2), P, keep_out + 2 * h)
+    d_skin, out_skin = _signed(_samples([skin], lo, hi, h / 2), P, keep_in + 2 * h)
     free = below & out_obs & (d_obs >= keep_out) & ~out_skin & (d_skin >= keep_in)
     free = free.reshape(dims)
     labels, _ = ndimage.label(free, structure=np.ones((3, 3, 3)))

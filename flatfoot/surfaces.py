@@ -239,6 +239,24 @@ def save_prepared(prepared: PreparedSurfaces, folder) -> dict:
     return paths
 
 
+def load_prepared(folder) -> tuple[dict[str, trimesh.Trimesh], trimesh.Trimesh, np.ndarray, np.ndarray]:
+    """Chapter 1's outputs read back from ``folder``: bones, skin, and the shank-cut plane (point, unit normal)."""
+    import json  # noqa: PLC0415
+    from pathlib import Path  # noqa: PLC0415
+
+    from . import surface_io  # noqa: PLC0415
+
+    folder = Path(folder)
+    files = sorted((folder / "surfaces").glob("*.ply"))
+    if not files or not (folder / "shank_cut.json").exists():
+        raise SurfaceError(f"{folder}: no prepared surfaces (surfaces/*.ply and shank_cut.json); run chapter 1 "
+                           "(01_surface_meshes) for this patient first")
+    surfaces_ = {f.stem: surface_io.read_surface(f) for f in files}
+    skin = surfaces_.pop("skin")
+    cut = json.loads((folder / "shank_cut.json").read_text())
+    return surfaces_, skin, np.array(cut["plane_point_mm"], float), np.array(cut["plane_normal"], float)
+
+
 def acceptance(prepared: PreparedSurfaces, params: SurfaceParams, max_total_volume_pct: float = 2.0,
                max_bone_volume_pct: float = 10.0, budget_tolerance_pct: float = 5.0) -> pd.DataFrame:
     """The issue's "done when" criteria for the surfaces, each with its value, limit and whether it is met."""

@@ -24,6 +24,8 @@ SUMMARY_KEYS = {
     "01_surface_meshes": {"n_bone_segments", "surface_nodes_before", "surface_nodes_after", "all_watertight",
                           "min_bone_gap_mm", "min_skin_clearance_mm", "max_hausdorff_mm", "max_volume_change_pct",
                           "envelope_generated"},
+    "02_connective_tissue": {"n_ligaments", "n_tendons", "n_fascia_bands", "ligament_length_min_mm",
+                             "ligament_length_max_mm", "n_intersections", "tendon_force_total_N"},
     "04_fe_formulation": {"K_vs_skfem_rel_diff", "patch_test_max_error", "bar_rel_error", "csm_decay_max_deviation",
                           "block_force_balance_error_pct", "assembly_s", "factorisation_s", "solve_step_s", "solver"},
 }

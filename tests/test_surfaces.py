@@ -193,10 +193,10 @@ def test_shank_cut_closes_and_tiles_at_any_height(phantom, height):
 
 
 def test_restore_dropped_vertices_splits_the_spanning_triangle():
-    from flatfoot import shank
+    from flatfoot import lofts
 
     uv = np.array([[0.0, 0], [1, 0], [2, 0], [2, 1], [0, 1]])  # vertex 1 lies on the edge 0–2
-    tri = shank._restore_dropped_vertices(np.array([[0, 2, 3], [0, 3, 4]]), uv)
+    tri = lofts._restore_dropped_vertices(np.array([[0, 2, 3], [0, 3, 4]]), uv)
     assert len(tri) == 3 and set(tri.ravel()) == set(range(5))
     area = sum(abs(np.cross(uv[b] - uv[a], uv[c] - uv[a])) / 2 for a, b, c in tri)
     assert area == pytest.approx(2.0)

@@ -1,0 +1,72 @@
+"""Figures of chapter 2: Fig. 2 (structures on the bones, coloured by type) and the tendon lines of action."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import trimesh
+
+from . import atomic, render
+from .connective import ConnectiveTissue
+
+KIND_COLOURS = {"ligament": "firebrick", "tendon": "royalblue", "fascia": "gold"}
+
+
+def fig2(ct: ConnectiveTissue, bones: dict[str, trimesh.Trimesh], path: str | Path, title: str | None = None,
+         clip_above_mm: float = 70.0) -> Path:
+    """Fig. 2 of the paper: the structures on the bones in (a) dorsal and (b) plantar view, coloured by type."""
+    surfaces = {f"bone:{n}": m for n, m in bones.items()}
+    colours = {f"bone:{n}": "whitesmoke" for n in bones}
+    for name, s in ct.structures.items():
+        surfaces[name] = s.mesh
+        colours[name] = KIND_COLOURS[s.kind]
+    legend = "  ".join(f"{k}: {v}" for k, v in KIND_COLOURS.items())
+    return render.render_surfaces(surfaces, colours, path, ct.axes, clip_above_mm=clip_above_mm,
+                                  views=("dorsal", "plantar", "medial"), window_size=(1800, 620),
+                                  title=(title + "   " if title else "") + legend, zoom=1.1)
+
+
+def tendon_lines(ct: ConnectiveTissue, bones: dict[str, trimesh.Trimesh], forces_N: dict[str, float],
+                 path: str | Path, mm_per_N: float = 0.5) -> Path:
+    """Medial and posterior views of the bones (points) with each tendon's centre line and, at its proximal end,
+    an arrow along its pull whose length is proportional to its force (``mm_per_N``)."""
+    import matplotlib  # noqa: PLC0415
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt  # noqa: PLC0415
+
+    ax3 = ct.axes
+    pts = np.vstack([m.vertices for m in bones.values()])
+    fig, axs = plt.subplots(1, 2, figsize=(12, 5.2), gridspec_kw={"width_ratios": [2.2, 1]})
+    views = [("medial view", ax3.long, ax3.up, "heel → toes (mm)"),
+             ("posterior view", ax3.medial, ax3.up, "lateral → medial (mm)")]
+    cmap = plt.get_cmap("tab10")
+    for k, (name, h, v, xlabel) in enumerate(views):
+        a = axs[k]
+        tips = []
+        rel = pts - ax3.origin
+        a.scatter(rel @ h, rel @ v, s=0.2, c="0.75", rasterized=True)
+        for i, (tname, s) in enumerate((n, s) for n, s in ct.structures.items() if s.kind == "tendon"):
+            line = s.centreline - ax3.origin
+            a.plot(line @ h, line @ v, color=cmap(i % 10), lw=1.4, label=f"{tname.replace('_', ' ')} "
+                                                                          f"({forces_N.get(tname, 0):.1f} N)")
+            end = line[-1]
+            f = forces_N.get(tname, 0.0) * mm_per_N * s.end_direction
+            tips.append((end @ h + f @ h, end @ v + f @ v))
+            if np.linalg.norm(f) > 0:
+                a.annotate("", xy=(end @ h + f @ h, end @ v + f @ v), xytext=(end @ h, end @ v),
+                           arrowprops={"arrowstyle": "->", "color": cmap(i % 10), "lw": 1.6})
+        a.update_datalim(np.array(tips).reshape(-1, 2))  # the arrows stay in the picture
+        a.autoscale_view()
+        a.set_aspect("equal")
+        a.set_title(name)
+        a.set_xlabel(xlabel)
+        a.set_ylabel("height above the heel origin (mm)")
+    axs[0].legend(fontsize=7, loc="upper right")
+    fig.suptitle(f"Tendon lines of action; arrows: force × {mm_per_N:g} mm/N at the proximal end")
+    fig.tight_layout()
+    with atomic.atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=130, format="png")
+    plt.close(fig)
+    return Path(path)

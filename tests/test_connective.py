@@ -1,0 +1,262 @@
+"""Connective tissue (issue 4): tables, lofts, patches, routing and the structures on synthetic and phantom bones."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+import trimesh
+
+from flatfoot import anatomy, attachments, connective, frame, intersect, lofts, routing
+
+
+def _rotation(deg: float, axis) -> np.ndarray:
+    return trimesh.transformations.rotation_matrix(np.radians(deg), axis)
+
+
+# ---------------------------------------------------------------- tables
+
+
+def test_tables_have_the_paper_counts_and_name_real_segments():
+    segs = set(pd.read_csv(anatomy.paths.DATA / "segments.csv").segment)
+    ligs, tens, fas = anatomy.ligaments(segs), anatomy.tendons(segs), anatomy.fascia(segs)
+    assert len(ligs) == 62 and ligs.ligament.is_unique
+    assert len(tens) == 9 and len(fas) == 6
+    assert set(anatomy.tendon_waypoints(segs).tendon) <= set(tens.tendon)
+    assert (ligs.length_min_mm.astype(float) < ligs.length_max_mm.astype(float)).all()
+    # Table II: tibialis anterior is blank (0 N at mid-stance), and every force is a multiple of 1 lbf = 4.448 N / 10
+    assert float(tens.set_index("tendon").loc["tibialis_anterior", "force_at_683N_N"]) == 0.0
+    lbf = tens.force_at_683N_N / 4.4482216
+    assert np.allclose(lbf, tens.force_lbf, atol=0.01)
+
+
+def test_a_table_naming_an_unknown_bone_is_refused_with_the_file_and_row(tmp_path):
+    src = anatomy.paths.DATA / "anatomy"
+    for name in ("ligaments.csv", "tendons.csv", "tendon_waypoints.csv", "fascia.csv"):
+        (tmp_path / name).write_text((src / name).read_text())
+    text = (tmp_path / "ligaments.csv").read_text().replace("dorsal_talonavicular,talus,", "dorsal_talonavicular,tallus,")
+    (tmp_path / "ligaments.csv").write_text(text)
+    segs = set(pd.read_csv(anatomy.paths.DATA / "segments.csv").segment)
+    with pytest.raises(anatomy.AnatomyError, match=r"ligaments.csv: dorsal_talonavicular names bone 'tallus'"):
+        anatomy.ligaments(segs, tmp_path)
+
+
+def test_directions_are_unit_vectors_of_the_frame():
+    axes = frame.FootAxes(np.zeros(3), np.array([0.0, 0, 1]), np.array([0.0, 1, 0]), np.array([-1.0, 0, 0]))
+    assert np.allclose(anatomy.direction(axes, "dorsal"), [0, 0, 1])
+    assert np.allclose(anatomy.direction(axes, "lateral"), [1, 0, 0])
+    assert np.allclose(anatomy.direction(axes, "medial+plantar"), np.array([-1, 0, -1]) / np.sqrt(2))
+    with pytest.raises(anatomy.AnatomyError, match="unknown part"):
+        anatomy.direction(axes, "sideways")
+
+
+# ---------------------------------------------------------------- lofts
+
+
+def test_zipper_joins_two_chains_counter_clockwise():
+    p = np.c_[np.zeros(4), np.linspace(0, 3, 4), np.zeros(4)]
+    q = np.c_[np.ones(6), np.linspace(0, 3, 6), np.zeros(6)]
+    tri = lofts.zipper(p, q, lofts.arclength(p), lofts.arclength(q))
+    pts = np.vstack([p, q])
+    normals = np.cross(pts[tri[:, 1]] - pts[tri[:, 0]], pts[tri[:, 2]] - pts[tri[:, 0]])
+    assert len(tri) == len(p) + len(q) - 2
+    assert np.all(normals[:, 2] < 0) or np.all(normals[:, 2] > 0)  # one orientation for all
+    assert np.isclose(np.abs(normals[:, 2]).sum() / 2, 3.0)  # the strip covers the 1 × 3 rectangle once
+
+
+def test_zipper_loops_closes_a_tube_of_the_right_volume():
+    def circle(k, z):
+        a = 2 * np.pi * np.arange(k) / k
+        return np.c_[np.cos(a), np.sin(a), np.full(k, z)]
+
+    a, b = circle(7, 0.0), circle(11, 2.0)
+    band = lofts.zipper_loops(a, b, np.array([0.0, 0, 1]))
+    pts = np.vstack([a, b, [[0, 0, 0], [0, 0, 2]]])
+    caps = [np.c_[np.full(7, 18), (np.arange(7) + 1) % 7, np.arange(7)],
+            np.c_[np.full(11, 19), 7 + np.arange(11), 7 + (np.arange(11) + 1) % 11]]
+    mesh = trimesh.Trimesh(pts, np.vstack([band] + caps), process=False)
+    mesh.fix_normals()
+    assert mesh.is_watertight and len(band) == 18
+    # between the two inscribed polygons' prisms
+    lo, hi = 2 * 0.5 * 7 * np.sin(2 * np.pi / 7), 2 * 0.5 * 11 * np.sin(2 * np.pi / 11)
+    assert lo < abs(mesh.volume) < hi
+
+
+def test_prism_volume_is_area_times_thickness():
+    sheet = trimesh.creation.box(extents=[4, 3, 1])
+    top = sheet.faces[sheet.face_normals[:, 2] > 0.9]
+    v, f = sheet.vertices, top
+    solid = lofts.prism(v, f, np.array([0.0, 0, 1]), 0.5)
+    solid.fix_normals()
+    assert solid.is_watertight and np.isclose(abs(solid.volume), 4 * 3 * 0.5)
+    # one thickness per vertex: a linear wedge from 0.2 to 0.8 across x has the mean thickness
+    t = np.interp(v[:, 0], [-2, 2], [0.2, 0.8])
+    wedge = lofts.prism(v, f, np.array([0.0, 0, 1]), t)
+    wedge.fix_normals()
+    assert np.isclose(abs(wedge.volume), 4 * 3 * 0.5)
+
+
+# ---------------------------------------------------------------- patches
+
+
+def test_a_vertex_star_is_a_disk_and_two_separate_faces_are_not():
+    sphere = trimesh.creation.icosphere(subdivisions=2)
+    star = sphere.vertex_faces[0][sphere.vertex_faces[0] >= 0]
+    loop = attachments.boundary_loop(sphere, star)
+    assert loop is not None and set(loop) == set(sphere.vertex_neighbors[0])
+    far = np.argsort(sphere.triangles_center @ sphere.vertices[0])[:1]
+    assert attachments.boundary_loop(sphere, np.r_[star, far]) is None
+
+
+def test_ranked_pairs_put_the_closest_first_and_respect_the_separation():
+    xa = np.array([[0.0, 0, 0], [5, 0, 0], [10, 0, 0]])
+    xb = np.array([[0.0, 1, 0], [10, 3, 0]])
+    assert attachments.ranked_pairs(xa, xb, None, 0.0, 3)[0] == (0, 0)
+    # toward +x among pairs within 3 mm of the closest: the pair at x = 10
+    assert attachments.ranked_pairs(xa, xb, np.array([1.0, 0, 0]), 3.0, 3)[0] == (2, 1)
+    # seen along z, b must lie at least 2 mm across from a: (0,0)-(0,1) is too close
+    pairs = attachments.ranked_pairs(xa, xb, None, 0.0, 3, n=np.array([0.0, 0, 1]), min_sep_mm=2.0)
+    assert (0, 0) not in pairs and pairs[0] == (2, 1)
+
+
+# ---------------------------------------------------------------- a strap and a route on boxes
+
+
+def _two_blocks(gap: float = 1.0):
+    a = trimesh.creation.box(extents=[20, 12, 10])
+    a.apply_translation([-10 - gap / 2, 0, 0])
+    b = trimesh.creation.box(extents=[20, 12, 10])
+    b.apply_translation([10 + gap / 2, 0, 0])
+    return {name: trimesh.remesh.subdivide_to_size(m.vertices, m.faces, 3.0) for name, m in (("a", a), ("b", b))}
+
+
+def test_a_dorsal_strap_across_a_joint_is_closed_clean_and_shares_its_end_faces_with_the_bones():
+    raw = _two_blocks()
+    bones = {k: trimesh.Trimesh(*v) for k, v in raw.items()}
+    skin = trimesh.creation.box(extents=[80, 50, 50])
+    axes = frame.FootAxes(np.zeros(3), np.array([0.0, 0, 1]), np.array([1.0, 0, 0]), np.array([0.0, 1, 0]))
+    p = connective.ConnectiveParams()
+    obstacles = attachments.Obstacles(bones)
+    placer = connective._Placer(bones, skin, axes, obstacles, p, 1.0)
+    row = pd.Series({"ligament": "test_strap", "bone_a": "a", "bone_b": "b", "side": "dorsal", "toward": "",
+                     "width_mm": "6", "thickness_mm": "2"})
+    s = connective._ligament(row, placer)
+    assert s.mesh.is_watertight and s.mesh.volume > 0
+    assert placer.problems(s)[0] == 0
+    for (lo, hi), patch in zip(s.patch_ranges, s.patches):
+        bone = bones[patch.bone]
+        shared = s.mesh.vertices[lo:hi]
+        assert np.allclose(shared, bone.vertices[np.unique(bone.faces[patch.faces])], atol=0)
+        assert np.all(shared[:, 2] == 5.0)  # on the dorsal faces of the blocks
+    # the strap spans the joint: its centre line crosses x = 0, and it is at least the separation long
+    assert s.centreline[:, 0].min() < 0 < s.centreline[:, 0].max()
+    assert p.min_patch_separation_mm <= s.length_mm < 30.0
+    # thickness along n is 2 mm over the patches (top = bottom + 2)
+    top = s.mesh.vertices[s.mesh.vertices[:, 2] > 5.0 + 1e-9]
+    assert np.isclose(top[:, 2].max(), 5.0 + p.clearance_mm + 2.0, atol=1e-6) or np.isclose(top[:, 2].max(), 7.0)
+
+
+def test_a_route_goes_around_an_obstacle_and_ends_under_the_cut():
+    block = trimesh.creation.box(extents=[30, 30, 20])
+    block.apply_translation([0, 0, 20])
+    skin = trimesh.creation.box(extents=[120, 120, 100])
+    skin.apply_translation([0, 0, 30])
+    obstacles = attachments.Obstacles({"block": block})
+    start = np.array([0.0, 0, 2.0])
+    cut_point, cut_normal = np.array([0.0, 0, 70.0]), np.array([0.0, 0, 1])
+    rp = routing.RouteParams()
+    path = routing.route(start, [], cut_point, cut_normal, 2.0, obstacles, skin, rp)
+    _, dist, _ = trimesh.proximity.closest_point(block, path)
+    inside = block.contains(path)
+    assert not inside.any() and dist.min() > 2.0  # around the block, the tube radius clear of it
+    assert np.isclose((path[-1] - cut_point) @ cut_normal, -rp.end_gap_mm)
+    assert np.allclose(np.linalg.norm(np.diff(path, axis=0), axis=1).max(), rp.ring_spacing_mm, atol=1.5)
+
+
+# ---------------------------------------------------------------- the phantom, and a moved, scaled copy
+
+
+@pytest.fixture(scope="module")
+def phantom_surfaces(phantom):
+    from flatfoot import surfaces  # noqa: PLC0415
+
+    prepared = surfaces.prepare_surfaces(phantom, surfaces.SurfaceParams(surface_node_budget=3000), verbose=False)
+    return prepared.bones, prepared.skin, prepared.cut.plane_point, prepared.cut.plane_normal
+
+
+@pytest.fixture(scope="module")
+def phantom_tissue(phantom_surfaces):
+    bones, skin, point, normal = phantom_surfaces
+    return connective.build(bones, skin, point, normal, 608.0, strict=False, verbose=False)
+
+
+def test_phantom_structures_are_clean_and_attached_to_exactly_their_bones(phantom_surfaces, phantom_tissue):
+    bones, skin, point, normal = phantom_surfaces
+    ct = phantom_tissue
+    tab = ct.table
+    assert len(ct.structures) + ct.summary["n_failed"] == 62 + 9 + 6
+    assert tab.closed.all()
+    assert (tab.self_intersecting_faces == 0).all() and (tab.bone_crossing_faces == 0).all()
+    assert (tab.structure_crossing_faces == 0).all() and tab.inside_skin.all()
+    assert ct.summary["n_intersections"] == 0
+    for s in ct.structures.values():
+        assert len(s.patches) == (1 if s.kind == "tendon" else 2)
+        for (lo, hi), patch in zip(s.patch_ranges, s.patches):
+            bone = bones[patch.bone]
+            assert np.array_equal(s.mesh.vertices[lo:hi], bone.vertices[np.unique(bone.faces[patch.faces])])
+        if s.kind == "ligament":
+            row = anatomy.ligaments().set_index("ligament").loc[s.name]
+            assert {p.bone for p in s.patches} == {row.bone_a, row.bone_b}
+        if s.kind == "tendon":  # ends on a plane 1 mm (scaled) under the cut, pulling away from the foot
+            depth = connective.ConnectiveParams().tendon.end_gap_mm * ct.scale
+            assert np.allclose((s.mesh.vertices[s.end_vertices] - point) @ normal, -depth, atol=1e-9)
+            assert s.end_direction @ normal > 0.99
+    # every failure names its structure and says why
+    assert all(name in reason for name, reason in ct.summary["failed"].items())
+
+
+def _first_pairs(bones, skin):
+    """For every ligament, the attachment pair its rule ranks first (bone vertex ids), before any is built."""
+    axes = frame.plantar_frame(bones)
+    scale = connective.foot_scale(bones, axes)
+    p = connective.ConnectiveParams()
+    placer = connective._Placer(bones, skin, axes, attachments.Obstacles(bones), p, scale)
+    out = {}
+    for row in anatomy.ligaments(set(bones)).itertuples():
+        if row.side == "interosseous":
+            ca, cb, n = placer.facing(row.bone_a, row.bone_b), placer.facing(row.bone_b, row.bone_a), None
+        else:
+            n = anatomy.direction(axes, row.side)
+            clear = (float(row.thickness_mm) + 2 * p.clearance_mm) * scale
+            ca, cb = placer.candidates(row.bone_a, n, clear), placer.candidates(row.bone_b, n, clear)
+        toward = anatomy.direction(axes, row.toward) if row.toward else None
+        if len(ca) and len(cb):
+            i, j = attachments.ranked_pairs(bones[row.bone_a].vertices[ca], bones[row.bone_b].vertices[cb], toward,
+                                            p.nearest_slack_mm * scale, 1, n, p.min_patch_separation_mm * scale)[0]
+            out[row.ligament] = (int(ca[i]), int(cb[j]))
+    return out
+
+
+def test_rules_give_the_same_structures_on_a_moved_and_scaled_copy(phantom_surfaces, phantom_tissue):
+    bones, skin, point, normal = phantom_surfaces
+    T = _rotation(37.0, [1, 2, 3])
+    T[:3, :3] *= 0.9
+    T[:3, 3] = [120.0, -40.0, 15.0]
+    moved = {n: m.copy().apply_transform(T) for n, m in bones.items()}
+    moved_skin = skin.copy().apply_transform(T)
+    # the rules: the same attachment nodes for every ligament, whatever the position, orientation and scale
+    first, first_moved = _first_pairs(bones, skin), _first_pairs(moved, moved_skin)
+    assert len(first) >= 55 and first == first_moved
+    # the structures: wherever the same patches were kept, the same structure 0.9 times as long
+    ct2 = connective.build(moved, moved_skin, trimesh.transform_points([point], T)[0], T[:3, :3] @ normal / 0.9,
+                           608.0, strict=False, verbose=False)
+    ct1 = phantom_tissue
+    assert np.isclose(ct2.scale, 0.9 * ct1.scale, rtol=1e-9)
+    same = [n for n in set(ct1.structures) & set(ct2.structures)
+            if all(np.array_equal(p.faces, q.faces) and p.bone == q.bone
+                   for p, q in zip(ct1.structures[n].patches, ct2.structures[n].patches))]
+    assert len(same) >= 20
+    for name in same:
+        a, b = ct1.structures[name], ct2.structures[name]
+        assert b.length_mm / a.length_mm == pytest.approx(0.9, rel=0.05), name
+        assert len(b.mesh.vertices) == len(a.mesh.vertices), name
