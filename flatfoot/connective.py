@@ -44,7 +44,7 @@ class ConnectiveParams:
     row_spacing_mm: float = 3.5  #: spacing of the bridge rows of a strap (about the bone surfaces' edge length)
     edge_row_mm: float = 2.0  #: the first and last bridge rows lie this far from the patches
     terrain_sample_mm: float = 0.7  #: spacing of the obstacle samples a strap's bridge is raised over
-    lift_search_mm: float = 15.0  #: how far above a bridge row obstacles are looked for
+    overhang_mm: float = 5.0  #: obstacle points more than this above a strap's first sheet are overhangs, not ground
     nearest_slack_mm: float = 4.0  #: tolerance on the closest distance within which ``toward`` chooses the pair
     max_plug_gap_mm: float = 8.0  #: interosseous ligaments span at most this joint gap
     min_thickness_fraction: float = 0.5  #: a strap may thin to this fraction of its thickness under thin skin
@@ -243,7 +243,7 @@ def strap(bones: dict[str, trimesh.Trimesh], pa: Patch, pb: Patch, n: np.ndarray
         movable = np.zeros(len(verts))
         movable[len(xa) + len(xb):] = 1.0
         verts = _raise_over(verts, bridge, movable, n, d, e, terrain, p.clearance_mm * scale,
-                            p.lift_search_mm * scale / 3)
+                            p.overhang_mm * scale)
         rows = [verts[o:o + m] for o in offs]
     sheet = np.vstack([fa, fb + len(xa), bridge])
     room = skin.first_hit(verts + 1e-3 * n, n, 4 * thickness + 10.0) - p.skin_clearance_mm * scale
@@ -604,13 +604,15 @@ def table(structures: dict[str, Structure]) -> pd.DataFrame:
 
 def build(bones: dict[str, trimesh.Trimesh], skin: trimesh.Trimesh, cut_point: np.ndarray, cut_normal: np.ndarray,
           body_weight_N: float, params: ConnectiveParams | None = None, overrides: pd.DataFrame | None = None,
-          folder=None, strict: bool = True, verbose: bool = True) -> ConnectiveTissue:
+          folder=None, strict: bool = True, verbose: bool = True,
+          kinds: tuple[str, ...] = ("ligament", "tendon", "fascia")) -> ConnectiveTissue:
     """All ligaments, tendons and fascia bands of the tables on these (chapter-1) surfaces.
 
     ``overrides`` (optional, from the patient folder's ``attachments.csv``): rows ``structure, end, x_mm, y_mm,
     z_mm`` placing that end's attachment at the bone vertex nearest to the point. Raises
     :class:`ConnectiveError` naming the structure whose rule cannot be met; with ``strict=False`` such structures
-    are left out and listed with the reason in ``summary["failed"]`` instead.
+    are left out and listed with the reason in ``summary["failed"]`` instead. ``kinds`` limits the build to some of
+    ligament / tendon / fascia (the counts of the others are then 0).
     """
     from . import loads  # noqa: PLC0415
 
@@ -621,6 +623,9 @@ def build(bones: dict[str, trimesh.Trimesh], skin: trimesh.Trimesh, cut_point: n
     segs = set(bones)
     ligs, tens, ways, fas = (anatomy.ligaments(segs, folder), anatomy.tendons(segs, folder),
                              anatomy.tendon_waypoints(segs, folder), anatomy.fascia(segs, folder))
+    ligs = ligs if "ligament" in kinds else ligs.iloc[:0]
+    tens = tens if "tendon" in kinds else tens.iloc[:0]
+    fas = fas if "fascia" in kinds else fas.iloc[:0]
     obstacles = Obstacles(bones)
     placer = _Placer(bones, skin, axes, obstacles, p, scale, overrides)
     out: dict[str, Structure] = {}

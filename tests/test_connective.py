@@ -7,7 +7,7 @@ import pandas as pd
 import pytest
 import trimesh
 
-from flatfoot import anatomy, attachments, connective, frame, intersect, lofts, routing
+from flatfoot import anatomy, attachments, connective, frame, lofts, routing
 
 
 def _rotation(deg: float, axis) -> np.ndarray:
@@ -247,16 +247,17 @@ def test_rules_give_the_same_structures_on_a_moved_and_scaled_copy(phantom_surfa
     # the rules: the same attachment nodes for every ligament, whatever the position, orientation and scale
     first, first_moved = _first_pairs(bones, skin), _first_pairs(moved, moved_skin)
     assert len(first) >= 55 and first == first_moved
-    # the structures: wherever the same patches were kept, the same structure 0.9 times as long
+    # the structures: wherever the same patches were kept, the same structure 0.9 times as long (ligaments and
+    # fascia; the tendons' routing is tested on boxes above and would double this test's time)
     ct2 = connective.build(moved, moved_skin, trimesh.transform_points([point], T)[0], T[:3, :3] @ normal / 0.9,
-                           608.0, strict=False, verbose=False)
+                           608.0, strict=False, verbose=False, kinds=("ligament", "fascia"))
     ct1 = phantom_tissue
     assert np.isclose(ct2.scale, 0.9 * ct1.scale, rtol=1e-9)
-    same = [n for n in set(ct1.structures) & set(ct2.structures)
+    same = [n for n in set(ct1.structures) & set(ct2.structures)  # tendons are not in ct2
             if all(np.array_equal(p.faces, q.faces) and p.bone == q.bone
                    for p, q in zip(ct1.structures[n].patches, ct2.structures[n].patches))]
     assert len(same) >= 20
     for name in same:
         a, b = ct1.structures[name], ct2.structures[name]
         assert b.length_mm / a.length_mm == pytest.approx(0.9, rel=0.05), name
-        assert len(b.mesh.vertices) == len(a.mesh.vertices), name
+        assert len(b.mesh.vertices) == len(a.mesh.vertices), name  # rows and bands depend only on the patches
