@@ -116,6 +116,20 @@ def boundary_loop(mesh: trimesh.Trimesh, faces: np.ndarray) -> np.ndarray | None
     return np.array(loop) if V - E + len(faces) == 1 else None
 
 
+def taken_nodes(mesh: trimesh.Trimesh, used: np.ndarray) -> np.ndarray:
+    """Per vertex: whether it belongs to a used (patch) face."""
+    taken = np.zeros(len(mesh.vertices), dtype=bool)
+    taken[mesh.faces[used].ravel()] = True
+    return taken
+
+
+def ring_free(mesh: trimesh.Trimesh, vertices: np.ndarray, used: np.ndarray) -> np.ndarray:
+    """Per vertex of ``vertices``: whether its one-ring shares no node with a used (patch) face."""
+    taken = taken_nodes(mesh, used)
+    vf = mesh.vertex_faces[vertices]
+    return ~np.where(vf >= 0, taken[mesh.faces[np.maximum(vf, 0)]].any(axis=2), False).any(axis=1)
+
+
 def facing_vertices(mesh: trimesh.Trimesh, n: np.ndarray, min_cos: float) -> np.ndarray:
     """Vertices all of whose faces face ``n`` (face normal · n ≥ ``min_cos``)."""
     ok_face = mesh.face_normals @ n >= min_cos
@@ -136,9 +150,7 @@ def patch_at(mesh: trimesh.Trimesh, bone: str, vertex: int, candidates: np.ndarr
         ok &= r @ away >= 0
     near = candidates[ok]
     faces = np.unique(np.concatenate([_star(mesh, int(v)) for v in np.union1d(near, [vertex])]))
-    taken = np.zeros(len(x), dtype=bool)
-    taken[mesh.faces[used].ravel()] = True
-    faces = faces[~taken[mesh.faces[faces]].any(axis=1)]  # no node shared with another structure's patch
+    faces = faces[~taken_nodes(mesh, used)[mesh.faces[faces]].any(axis=1)]  # no node shared with another patch
     loop = boundary_loop(mesh, faces)
     if loop is None:  # the grown set is not a disk: fall back to the one-ring
         faces = _star(mesh, vertex)
@@ -148,28 +160,24 @@ def patch_at(mesh: trimesh.Trimesh, bone: str, vertex: int, candidates: np.ndarr
     return Patch(bone, int(vertex), faces, loop)
 
 
-def free_candidates(mesh: trimesh.Trimesh, name: str, n: np.ndarray, obstacles: Obstacles, skin: trimesh.Trimesh,
+def free_candidates(mesh: trimesh.Trimesh, name: str, n: np.ndarray, obstacles: Obstacles, skin: Obstacles,
                     clear_mm: float, skin_mm: float, used: np.ndarray, min_cos: float = 0.3) -> np.ndarray:
     """Vertices of ``mesh`` whose faces face ``n``, touch no used patch, and have ``clear_mm`` of free space along n
     (no bone or structure) and ``skin_mm`` to the skin."""
     cand = facing_vertices(mesh, n, min_cos)
-    vf = mesh.vertex_faces[cand]
-    taken = np.zeros(len(mesh.vertices), dtype=bool)
-    taken[mesh.faces[used].ravel()] = True
-    star_taken = np.where(vf >= 0, taken[mesh.faces[np.maximum(vf, 0)]].any(axis=2), False).any(axis=1)
-    cand = cand[~star_taken]  # its one-ring shares no node with another structure's patch
+    cand = cand[ring_free(mesh, cand, used)]  # its one-ring shares no node with another structure's patch
     if not len(cand):
         return cand
     # free space above every node of the one-ring, not only above its centre
     ring = np.unique(mesh.faces[np.concatenate([f[f >= 0] for f in mesh.vertex_faces[cand]])])
     origins = mesh.vertices[ring] + 1e-3 * n
     hit = obstacles.first_hit(origins, n, clear_mm)
-    sk = Obstacles({"skin": skin}).first_hit(origins, n, skin_mm)
+    sk = skin.first_hit(origins, n, skin_mm)
     free = np.zeros(len(mesh.vertices), dtype=bool)
     free[ring] = np.isinf(hit) & np.isinf(sk)
     vf = mesh.vertex_faces[cand]
-    ring_free = np.where(vf >= 0, free[mesh.faces[np.maximum(vf, 0)]].all(axis=2), True).all(axis=1)
-    return cand[ring_free]
+    all_free = np.where(vf >= 0, free[mesh.faces[np.maximum(vf, 0)]].all(axis=2), True).all(axis=1)
+    return cand[all_free]
 
 
 def ranked_pairs(xa: np.ndarray, xb: np.ndarray, toward: np.ndarray | None, slack_mm: float, k: int,

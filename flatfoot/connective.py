@@ -162,10 +162,11 @@ def _raise_over(verts: np.ndarray, tris: np.ndarray, movable: np.ndarray, n: np.
     return x
 
 
-def _bridge_outline(uv: np.ndarray, na: int) -> tuple[list[int], list[int], int, int, int, int]:
-    """Where two patch outlines (points ``uv[:na]`` of a, the rest of b, each counter-clockwise) meet their
-    common convex hull: the inner arcs (a's from its top hull vertex down to its bottom one, b's from bottom to
-    top, both against their loops' direction) and the hull's two bridging edges a_i→b_j (bottom), b_k→a_l (top)."""
+def _bridge_outline(uv: np.ndarray, na: int) -> tuple[list[int], list[int]]:
+    """Where two patch outlines (points ``uv[:na]`` of a, the rest of b, each counter-clockwise) face each other
+    inside their common convex hull: a's arc from its top hull vertex a_l down to its bottom one a_i, and b's from
+    its bottom hull vertex b_j up to its top one b_k (both against their loops' direction), the hull's bridging
+    edges being a_i → b_j and b_k → a_l."""
     from scipy.spatial import ConvexHull  # noqa: PLC0415
 
     hull = ConvexHull(uv).vertices  # counter-clockwise
@@ -184,7 +185,7 @@ def _bridge_outline(uv: np.ndarray, na: int) -> tuple[list[int], list[int], int,
     arc_b = [bj]
     while arc_b[-1] != bk:  # backward along b's loop from b_j to b_k
         arc_b.append(na + (arc_b[-1] - na - 1) % nb)
-    return arc_a, arc_b, ai, bj, bk, al
+    return arc_a, arc_b
 
 
 def strap(bones: dict[str, trimesh.Trimesh], pa: Patch, pb: Patch, n: np.ndarray, thickness: float,
@@ -209,7 +210,7 @@ def strap(bones: dict[str, trimesh.Trimesh], pa: Patch, pb: Patch, n: np.ndarray
     na = len(loop_a)
     if uv[:na, 0].max() >= uv[na:, 0].min():
         raise ValueError("its two attachment patches overlap seen along its side direction")
-    arc_a, arc_b, ai, bj, bk, al = _bridge_outline(uv, na)
+    arc_a, arc_b = _bridge_outline(uv, na)
     arc_a, arc_b = np.array(arc_a), np.array(arc_b)
     ring_id = np.r_[loop_a, len(xa) + loop_b]  # ring position -> vertex of the sheet
     A = ring[arc_a[::-1]]  # a's inner arc, bottom (a_i) to top (a_l)
@@ -255,8 +256,9 @@ def strap(bones: dict[str, trimesh.Trimesh], pa: Patch, pb: Patch, n: np.ndarray
     return solid, line, ((0, len(xa)), (len(xa), len(xa) + len(xb)))
 
 
-def plug(bones: dict[str, trimesh.Trimesh], pa: Patch, pb: Patch) -> tuple[trimesh.Trimesh, np.ndarray, int]:
-    """An interosseous ligament: two facing patches joined across the gap by one band."""
+def plug(bones: dict[str, trimesh.Trimesh], pa: Patch, pb: Patch):
+    """An interosseous ligament: two facing patches joined across the gap by one band. Returns the solid, its
+    centre line and the vertex ranges copied from the two bones."""
     ma, mb = bones[pa.bone], bones[pb.bone]
     ids_a, fa = _patch_mesh_vertices(ma, pa)
     ids_b, fb = _patch_mesh_vertices(mb, pb)
@@ -296,7 +298,7 @@ class _Placer:
         self.skin_obstacle = Obstacles({"skin": skin})
 
     def candidates(self, bone: str, n: np.ndarray, clear: float) -> np.ndarray:
-        return attachments.free_candidates(self.bones[bone], bone, n, self.obstacles, self.skin, clear,
+        return attachments.free_candidates(self.bones[bone], bone, n, self.obstacles, self.skin_obstacle, clear,
                                            clear + self.p.skin_clearance_mm * self.scale, self.used[bone],
                                            self.p.min_facing_cos)
 
@@ -330,9 +332,7 @@ class _Placer:
         vf = ma.vertex_faces
         cos = np.einsum("vkd,vd->vk", ma.face_normals[np.maximum(vf, 0)], u)
         ok = np.where(vf >= 0, cos > 0.3, True).all(axis=1) & (dist <= gap)
-        taken = np.zeros(len(ma.vertices), dtype=bool)
-        taken[ma.faces[self.used[a]].ravel()] = True
-        ok &= ~np.where(vf >= 0, taken[ma.faces[np.maximum(vf, 0)]].any(axis=2), False).any(axis=1)
+        ok &= attachments.ring_free(ma, np.arange(len(ma.vertices)), self.used[a])
         return np.flatnonzero(ok)
 
     def problems(self, s: Structure) -> tuple[int, str]:
@@ -502,9 +502,9 @@ def _tendon(row, waypoints: pd.DataFrame, placer: _Placer, cut_point: np.ndarray
     return placer.first_clean(name, [attempt(i, f) for f in (1.0, 2.0) for i in order])
 
 
-def tube(mesh_b: trimesh.Trimesh, patch: Patch, path: np.ndarray, r: float, n: np.ndarray,
-         k: int) -> tuple[trimesh.Trimesh, np.ndarray, int, np.ndarray]:
-    """A tendon: the insertion patch, rings of ``k`` points of radius ``r`` along ``path``, a flat end cap."""
+def tube(mesh_b: trimesh.Trimesh, patch: Patch, path: np.ndarray, r: float, n: np.ndarray, k: int):
+    """A tendon: the insertion patch, rings of ``k`` points of radius ``r`` along ``path``, a flat end cap.
+    Returns the solid, its centre line, the vertex range copied from the bone and the end cap's vertices."""
     ids, fpatch = _patch_mesh_vertices(mesh_b, patch)
     xp = mesh_b.vertices[ids]
     loop = np.searchsorted(ids, patch.loop)
