@@ -15,6 +15,8 @@ import numpy as np
 import trimesh
 from scipy.spatial import cKDTree
 
+from .intersect import box_meets
+
 
 class AttachmentError(ValueError):
     """A structure whose attachment rule finds no admissible place on a bone."""
@@ -55,8 +57,7 @@ class Obstacles:
         hi = np.maximum(origins.max(0), (origins + max_dist * direction).max(0))
         dirs = np.tile(direction, (len(origins), 1))
         for name, mesh in self.meshes.items():
-            b = mesh.bounds
-            if name in skip or np.any(b[0] > hi) or np.any(b[1] < lo):
+            if name in skip or not box_meets(mesh, lo, hi):
                 continue
             loc, ray, _ = self._rays[name].intersects_location(origins, dirs, multiple_hits=True)
             if len(ray):
@@ -72,8 +73,7 @@ class Obstacles:
         out = np.full(len(points), float(cap))
         lo, hi = points.min(0) - cap, points.max(0) + cap
         for mesh in self.meshes.values():
-            b = mesh.bounds
-            if np.any(b[0] > hi) or np.any(b[1] < lo):
+            if not box_meets(mesh, lo, hi):
                 continue
             _, d, _ = trimesh.proximity.closest_point(mesh, points)
             out = np.minimum(out, d)

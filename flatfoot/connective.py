@@ -240,7 +240,7 @@ def strap(bones: dict[str, trimesh.Trimesh], pa: Patch, pb: Patch, n: np.ndarray
         lo, hi = verts.min(0) - 2.0, verts.max(0) + 2.0
         terrain = np.vstack([levelset.lattice_samples(m_, p.terrain_sample_mm * scale, lo, hi)[0]
                              for m_ in obstacles.meshes.values()
-                             if not (np.any(m_.bounds[0] > hi) or np.any(m_.bounds[1] < lo))] + [np.zeros((0, 3))])
+                             if intersect.box_meets(m_, lo, hi)] + [np.zeros((0, 3))])
         movable = np.zeros(len(verts))
         movable[len(xa) + len(xb):] = 1.0
         verts = _raise_over(verts, bridge, movable, n, d, e, terrain, p.clearance_mm * scale,
@@ -339,8 +339,7 @@ class _Placer:
         """Faces of the structure crossing itself, a bone or an earlier structure, and whether it leaves the skin."""
         free = _free_part(s)
         lo, hi = s.mesh.bounds
-        near = [m for m in self.obstacles.meshes.values()
-                if not (np.any(m.bounds[0] > hi + 1) or np.any(m.bounds[1] < lo - 1))]
+        near = [m for m in self.obstacles.meshes.values() if intersect.box_meets(m, lo, hi, 1.0)]
         k = intersect.crossing_faces(free, near)
         if k:
             return k, f"{k} faces cross a bone, another structure or itself"
@@ -632,14 +631,13 @@ def build(bones: dict[str, trimesh.Trimesh], skin: trimesh.Trimesh, cut_point: n
 
     failed: dict[str, str] = {}
 
-    def add(make, *args) -> None:
+    def add(name: str, make, *args) -> None:
         try:
             s = make(*args)
         except ConnectiveError as exc:
             if strict:
                 raise
-            failed[args[0].ligament if hasattr(args[0], "ligament") else
-                   getattr(args[0], "tendon", getattr(args[0], "band", "?"))] = str(exc)
+            failed[name] = str(exc)
             return
         out[s.name] = s
         obstacles.add(s.name, s.mesh)
@@ -652,15 +650,16 @@ def build(bones: dict[str, trimesh.Trimesh], skin: trimesh.Trimesh, cut_point: n
             gaps[key] = float(cKDTree(bones[r.bone_b].vertices).query(bones[r.bone_a].vertices)[0].min())
     order = sorted(ligs.itertuples(), key=lambda r: (r.side != "interosseous", gaps[(r.bone_a, r.bone_b)]))
     for row in order:
-        add(_ligament, row, placer)
+        add(row.ligament, _ligament, row, placer)
     out = {name: out[name] for name in ligs.ligament if name in out}  # table order
     _log(f"{len(ligs)} ligaments", t0, verbose)
     cut_normal = np.asarray(cut_normal, float) / np.linalg.norm(cut_normal)
     for row in tens.itertuples():
-        add(_tendon, row, ways[ways.tendon == row.tendon], placer, np.asarray(cut_point, float), cut_normal)
+        add(row.tendon, _tendon, row, ways[ways.tendon == row.tendon], placer, np.asarray(cut_point, float),
+            cut_normal)
     _log(f"{len(tens)} tendons", t0, verbose)
     for row in fas.itertuples():
-        add(_fascia, row, placer)
+        add(row.band, _fascia, row, placer)
     _log(f"{len(fas)} fascia bands", t0, verbose)
     checks = check(out, bones, skin)
     tab = table(out).join(checks)

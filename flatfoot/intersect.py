@@ -40,9 +40,13 @@ def _merged(meshes: list[trimesh.Trimesh]) -> pymeshlab.MeshSet:
 
 
 def boxes_overlap(a: trimesh.Trimesh, b: trimesh.Trimesh, margin: float = 0.0) -> bool:
-    lo_a, hi_a = a.bounds
-    lo_b, hi_b = b.bounds
-    return bool(np.all(lo_a - margin <= hi_b) and np.all(lo_b - margin <= hi_a))
+    return box_meets(a, *b.bounds, margin)
+
+
+def box_meets(mesh: trimesh.Trimesh, lo: np.ndarray, hi: np.ndarray, margin: float = 0.0) -> bool:
+    """Whether the bounding box of ``mesh`` meets the box [lo, hi] grown by ``margin``."""
+    b = mesh.bounds
+    return bool(np.all(b[0] <= hi + margin) and np.all(b[1] >= lo - margin))
 
 
 def intersection_count(surfaces: dict[str, trimesh.Trimesh]) -> dict[tuple[str, str], int]:

@@ -18,6 +18,7 @@ from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import cKDTree
 
 from . import levelset
+from .intersect import box_meets
 
 
 class RouteError(ValueError):
@@ -51,8 +52,7 @@ def _samples(meshes, lo, hi, step):
     normal) of those surfaces: the fine ones give distances near a surface, the coarse ones the side far away."""
     pts, nrm, vx, vn = [], [], [], []
     for m in meshes:
-        b = m.bounds
-        if np.any(b[0] > hi) or np.any(b[1] < lo):
+        if not box_meets(m, lo, hi):
             continue
         x, xn, v, n = _mesh_samples(m, step)
         keep = np.all((x >= lo - 2 * step) & (x <= hi + 2 * step), axis=1)
