@@ -71,6 +71,8 @@ class Obstacles:
         """Distance from each point to the nearest obstacle surface (at most ``cap``)."""
         points = np.atleast_2d(points)
         out = np.full(len(points), float(cap))
+        if not len(points):
+            return out
         lo, hi = points.min(0) - cap, points.max(0) + cap
         for mesh in self.meshes.values():
             if not box_meets(mesh, lo, hi):
@@ -123,11 +125,13 @@ def taken_nodes(mesh: trimesh.Trimesh, used: np.ndarray) -> np.ndarray:
     return taken
 
 
-def ring_free(mesh: trimesh.Trimesh, vertices: np.ndarray, used: np.ndarray) -> np.ndarray:
-    """Per vertex of ``vertices``: whether its one-ring shares no node with a used (patch) face."""
+def ring_free(mesh: trimesh.Trimesh, vertices: np.ndarray, used: np.ndarray, min_faces: int = 3) -> np.ndarray:
+    """Per vertex of ``vertices``: whether it can centre a patch sharing no node with a used (patch) face — it is
+    not itself such a node and at least ``min_faces`` of its faces touch none (a fan of those is the patch)."""
     taken = taken_nodes(mesh, used)
     vf = mesh.vertex_faces[vertices]
-    return ~np.where(vf >= 0, taken[mesh.faces[np.maximum(vf, 0)]].any(axis=2), False).any(axis=1)
+    clean = np.where(vf >= 0, ~taken[mesh.faces[np.maximum(vf, 0)]].any(axis=2), False)
+    return ~taken[vertices] & (clean.sum(axis=1) >= min_faces)
 
 
 def facing_vertices(mesh: trimesh.Trimesh, n: np.ndarray, min_cos: float) -> np.ndarray:
@@ -152,9 +156,10 @@ def patch_at(mesh: trimesh.Trimesh, bone: str, vertex: int, candidates: np.ndarr
     faces = np.unique(np.concatenate([_star(mesh, int(v)) for v in np.union1d(near, [vertex])]))
     faces = faces[~taken_nodes(mesh, used)[mesh.faces[faces]].any(axis=1)]  # no node shared with another patch
     loop = boundary_loop(mesh, faces)
-    if loop is None:  # the grown set is not a disk: fall back to the one-ring
+    if loop is None:  # the grown set is not a disk: fall back to the free part of the one-ring
         faces = _star(mesh, vertex)
-        loop = boundary_loop(mesh, faces)
+        faces = faces[~taken_nodes(mesh, used)[mesh.faces[faces]].any(axis=1)]
+        loop = boundary_loop(mesh, faces) if len(faces) else None
     if loop is None:
         raise AttachmentError(f"{bone}: the faces around vertex {vertex} do not form a disk")
     return Patch(bone, int(vertex), faces, loop)
@@ -165,18 +170,21 @@ def free_candidates(mesh: trimesh.Trimesh, name: str, n: np.ndarray, obstacles: 
     """Vertices of ``mesh`` whose faces face ``n``, touch no used patch, and have ``clear_mm`` of free space along n
     (no bone or structure) and ``skin_mm`` to the skin."""
     cand = facing_vertices(mesh, n, min_cos)
-    cand = cand[ring_free(mesh, cand, used)]  # its one-ring shares no node with another structure's patch
+    cand = cand[ring_free(mesh, cand, used)]  # it can centre a patch sharing no node with another one
     if not len(cand):
         return cand
-    # free space above every node of the one-ring, not only above its centre
-    ring = np.unique(mesh.faces[np.concatenate([f[f >= 0] for f in mesh.vertex_faces[cand]])])
+    # free space above every node of the faces that would make its patch, not only above its centre
+    taken = taken_nodes(mesh, used)
+    vf = mesh.vertex_faces[cand]
+    tri = mesh.faces[np.maximum(vf, 0)]  # (cand, k, 3)
+    clean = (vf >= 0) & ~taken[tri].any(axis=2)
+    ring = np.unique(tri[clean])
     origins = mesh.vertices[ring] + 1e-3 * n
     hit = obstacles.first_hit(origins, n, clear_mm)
     sk = skin.first_hit(origins, n, skin_mm)
     free = np.zeros(len(mesh.vertices), dtype=bool)
     free[ring] = np.isinf(hit) & np.isinf(sk)
-    vf = mesh.vertex_faces[cand]
-    all_free = np.where(vf >= 0, free[mesh.faces[np.maximum(vf, 0)]].all(axis=2), True).all(axis=1)
+    all_free = np.where(clean, free[tri].all(axis=2), True).all(axis=1)
     return cand[all_free]
 
 

@@ -51,7 +51,10 @@ class ConnectiveParams:
     attempts: int = 24  #: candidate placements tried per structure before giving up
     min_facing_cos: float = 0.3  #: patch faces face the side direction at least this much (normal · n)
     min_patch_separation_mm: float = 8.0  #: a strap's two attachment vertices lie this far apart across n
+    band_attempts: int = 8  #: where no strap is clean: round-band placements tried per band radius
     tendon: routing.RouteParams = field(default_factory=routing.RouteParams)
+    band: routing.RouteParams = field(default_factory=lambda: routing.RouteParams(
+        voxel_mm=0.75, box_margin_mm=8.0, ring_spacing_mm=3.0, smoothing_passes=4))  #: routing of round bands
 
 
 @dataclass
@@ -371,12 +374,17 @@ class _Placer:
         raise ConnectiveError(f"{name}: none of {len(reasons)} placements is clean; most often it {common}")
 
 
-def _ligament(row, placer: _Placer) -> Structure:
+def _ligament(row, placer: _Placer, shape: str = "strap") -> Structure:
+    """A ligament of the table: a plug if interosseous, else a strap or (``shape="band"``) a round band."""
     name, a, b = row.ligament, row.bone_a, row.bone_b
     p, scale, axes = placer.p, placer.scale, placer.axes
     toward = anatomy.direction(axes, row.toward) if row.toward else None
     width = float(row.width_mm)
     plug_shape = row.side == "interosseous"
+    if shape == "band" and not plug_shape:
+        bands = _band_attempts(name, "ligament", a, b, anatomy.direction(axes, row.side), width,
+                               float(row.thickness_mm), toward, placer)
+        return placer.first_clean(name, bands)
     if plug_shape:
         ca, cb = placer.facing(a, b), placer.facing(b, a)
         what = f"faces of {{}} look toward {{}} within {p.max_plug_gap_mm * scale:.1f} mm"
@@ -417,10 +425,14 @@ def _ligament(row, placer: _Placer) -> Structure:
     return placer.first_clean(name, [attempt(va, vb) for va, vb in pairs])
 
 
-def _fascia(row, placer: _Placer) -> Structure:
+def _fascia(row, placer: _Placer, shape: str = "strap") -> Structure:
+    """A plantar fascia band of the table: a strap or (``shape="band"``) a round band."""
     name, a, b = row.band, row.origin_bone, row.insertion_bone
     p, scale, axes = placer.p, placer.scale, placer.axes
     n = anatomy.direction(axes, "plantar")
+    if shape == "band":
+        return placer.first_clean(name, _band_attempts(name, "fascia", a, b, n, float(row.width_mm),
+                                                       float(row.thickness_mm), None, placer))
     t = float(row.thickness_mm) * scale
     clear = t + 2 * p.clearance_mm * scale
     ca, cb = placer.candidates(a, n, clear), placer.candidates(b, n, clear)
@@ -449,6 +461,53 @@ def _fascia(row, placer: _Placer) -> Structure:
         return make
 
     return placer.first_clean(name, [attempt(int(oa[i]), int(ob[j])) for i, j in pairs[:p.attempts]])
+
+
+def _band_attempts(name, kind, a, b, n, width, thickness, toward, placer: _Placer):
+    """Placements of a ligament or fascia band as a round band (``tube`` between two patches), for where no strap
+    is clean: first with the strap's cross-section (radius √(width·thickness/π)), then with radius thickness/2.
+    Each rises from its patch along ``n``, runs along a shortest path through the free soft tissue
+    (``routing.route_between``) and comes down onto the other patch along ``-n``. Yields the attempts lazily (the
+    candidate search costs time)."""
+    p, scale = placer.p, placer.scale
+    xa, xb = placer.bones[a].vertices, placer.bones[b].vertices
+    basis = np.vstack([placer.axes.long, placer.axes.medial, placer.axes.up])
+    for r_mm in dict.fromkeys((np.sqrt(width * thickness / np.pi), thickness / 2)):
+        r = r_mm * scale
+        lift = r + 2 * p.clearance_mm * scale
+        ca, cb = placer.candidates(a, n, 2 * r + 2 * p.clearance_mm * scale), \
+            placer.candidates(b, n, 2 * r + 2 * p.clearance_mm * scale)
+        # the riser (radius r, up to lift along n) keeps r + clearance from everything beside it, too
+        need = r + p.clearance_mm * scale
+        ca = ca[placer.obstacles.distance(xa[ca] + lift * n, 2 * need) >= need]
+        cb = cb[placer.obstacles.distance(xb[cb] + lift * n, 2 * need) >= need]
+        if not len(ca) or not len(cb):
+            continue
+        if (name, "a") in placer.overrides or (name, "b") in placer.overrides:
+            va = placer.override(name, "a", a, ca)
+            vb = placer.override(name, "b", b, cb)
+            va = va if va is not None else int(ca[np.argmin(np.linalg.norm(xa[ca] - xb[vb], axis=1))])
+            vb = vb if vb is not None else int(cb[np.argmin(np.linalg.norm(xb[cb] - xa[va], axis=1))])
+            pairs = [(va, vb)]
+        else:
+            pairs = [(int(ca[i]), int(cb[j])) for i, j in
+                     attachments.ranked_pairs(xa[ca], xb[cb], toward, p.nearest_slack_mm * scale, p.band_attempts, n,
+                                              2 * lift)]
+        for va, vb in pairs:
+            def make(va=va, vb=vb, r=r, lift=lift, ca=ca, cb=cb):
+                pa = placer.patch(a, va, ca, 2 * r / scale)
+                pb = placer.patch(b, vb, cb, 2 * r / scale)
+                ma, mb = placer.bones[a], placer.bones[b]
+                try:
+                    path = routing.route_between(pa.centre(ma) + lift * n, pb.centre(mb) + lift * n, r,
+                                                 placer.obstacles, placer.skin, p.band, scale, basis)
+                except routing.RouteError as exc:
+                    raise ValueError(str(exc)) from exc
+                mesh, line, ranges, _ = tube(ma, pa, path, r, n, p.tendon.ring_vertices, (mb, pb, n))
+                mesh = _orient(mesh)
+                return None if mesh is None else Structure(name, kind, "band", (a, b), [pa, pb], mesh,
+                                                           _polyline_length(line), line, ranges)
+            yield make
 
 
 def _tendon(row, waypoints: pd.DataFrame, placer: _Placer, cut_point: np.ndarray, cut_normal: np.ndarray) -> Structure:
@@ -501,14 +560,19 @@ def _tendon(row, waypoints: pd.DataFrame, placer: _Placer, cut_point: np.ndarray
     return placer.first_clean(name, [attempt(i, f) for f in (1.0, 2.0) for i in order])
 
 
-def tube(mesh_b: trimesh.Trimesh, patch: Patch, path: np.ndarray, r: float, n: np.ndarray, k: int):
-    """A tendon: the insertion patch, rings of ``k`` points of radius ``r`` along ``path``, a flat end cap.
-    Returns the solid, its centre line, the vertex range copied from the bone and the end cap's vertices."""
+def tube(mesh_b: trimesh.Trimesh, patch: Patch, path: np.ndarray, r: float, n: np.ndarray, k: int,
+         end: tuple[trimesh.Trimesh, Patch, np.ndarray] | None = None):
+    """A tube of rings of ``k`` points of radius ``r`` along ``path``, leaving the patch along ``n``, closed by a
+    flat end cap (a tendon) or, with ``end = (mesh, patch, n_end)``, by that second patch, arrived at along
+    ``-n_end`` (a ligament or fascia band run as a round band). Returns the solid, its centre line, the vertex
+    ranges copied from the bones and the end cap's vertices (None with a second patch)."""
     ids, fpatch = _patch_mesh_vertices(mesh_b, patch)
     xp = mesh_b.vertices[ids]
     loop = np.searchsorted(ids, patch.loop)
     tangents = np.gradient(path, axis=0)
     tangents[0] = n  # the tube leaves the patch along the side normal
+    if end is not None:
+        tangents[-1] = -end[2]
     tangents /= np.linalg.norm(tangents, axis=1)[:, None]
     # rotation-minimising frame along the path (parallel transport of the first normal)
     e1 = xp[loop[0]] - path[0]  # from the patch, so the rings do not depend on the scene's orientation
@@ -533,13 +597,31 @@ def tube(mesh_b: trimesh.Trimesh, patch: Patch, path: np.ndarray, r: float, n: n
         a, b = offs[1 + i] + j, offs[2 + i] + j
         faces.append(np.c_[a, np.roll(a, -1), np.roll(b, -1)])
         faces.append(np.c_[a, np.roll(b, -1), b])
-    centre = len(np.vstack(verts))
     last = offs[len(path)] + j
-    faces.append(np.c_[last, np.roll(last, -1), np.full(k, centre)])
-    pts = np.vstack(verts + [path[-1][None]])
+    ranges = [(0, len(xp))]
+    if end is None:
+        centre = offs[-1]
+        faces.append(np.c_[last, np.roll(last, -1), np.full(k, centre)])
+        pts = np.vstack(verts + [path[-1][None]])
+        end_ids = np.r_[last, centre]
+        far = path
+    else:
+        mesh_e, patch_e, n_e = end
+        ids_e, fe = _patch_mesh_vertices(mesh_e, patch_e)
+        xe = mesh_e.vertices[ids_e]
+        loop_e = np.searchsorted(ids_e, patch_e.loop)
+        o = offs[-1]
+        # the last ring runs about the arrival direction -n_end, as does the second patch's loop reversed
+        band = lofts.zipper_loops(ring_pts[-1], xe[loop_e[::-1]], -n_e)
+        faces.append(np.r_[last, o + loop_e[::-1]][band])
+        faces.append(fe + o)
+        pts = np.vstack(verts + [xe])
+        ranges.append((o, o + len(xe)))
+        end_ids = None
+        far = np.vstack([path, xe[loop_e].mean(0)])
     mesh = trimesh.Trimesh(pts, np.vstack(faces), process=False)
-    line = np.vstack([xp[loop].mean(0), path])
-    return mesh, line, ((0, len(xp)),), np.r_[last, centre]
+    line = np.vstack([xp[loop].mean(0), far])
+    return mesh, line, tuple(ranges), end_ids
 
 
 def _polyline_length(line: np.ndarray) -> float:
@@ -635,12 +717,15 @@ def build(bones: dict[str, trimesh.Trimesh], skin: trimesh.Trimesh, cut_point: n
         try:
             s = make(*args)
         except ConnectiveError as exc:
-            if strict:
-                raise
-            failed[name] = str(exc)
+            failed[name] = f"{failed[name]}; as a round band: {exc}" if name in failed else str(exc)
             return
+        failed.pop(name, None)
         out[s.name] = s
         obstacles.add(s.name, s.mesh)
+
+    def give_up() -> None:
+        if strict and failed:
+            raise ConnectiveError(next(iter(failed.values())))
 
     # deepest first: interosseous plugs, then straps between the closest bones, the longest spans last
     gaps = {}
@@ -649,10 +734,11 @@ def build(bones: dict[str, trimesh.Trimesh], skin: trimesh.Trimesh, cut_point: n
         if key not in gaps:
             gaps[key] = float(cKDTree(bones[r.bone_b].vertices).query(bones[r.bone_a].vertices)[0].min())
     order = sorted(ligs.itertuples(), key=lambda r: (r.side != "interosseous", gaps[(r.bone_a, r.bone_b)]))
+    # first the shapes that fit the tissue best: plugs and straps, then the tendons (they carry the loads), then the
+    # fascia as straps; what found no clean strap is then run as a round band
     for row in order:
         add(row.ligament, _ligament, row, placer)
-    out = {name: out[name] for name in ligs.ligament if name in out}  # table order
-    _log(f"{len(ligs)} ligaments", t0, verbose)
+    _log(f"{len(ligs) - len(failed)} of {len(ligs)} ligaments as plugs and straps", t0, verbose)
     cut_normal = np.asarray(cut_normal, float) / np.linalg.norm(cut_normal)
     for row in tens.itertuples():
         add(row.tendon, _tendon, row, ways[ways.tendon == row.tendon], placer, np.asarray(cut_point, float),
@@ -660,7 +746,16 @@ def build(bones: dict[str, trimesh.Trimesh], skin: trimesh.Trimesh, cut_point: n
     _log(f"{len(tens)} tendons", t0, verbose)
     for row in fas.itertuples():
         add(row.band, _fascia, row, placer)
-    _log(f"{len(fas)} fascia bands", t0, verbose)
+    _log(f"{len(fas)} fascia bands as straps", t0, verbose)
+    for row in order:
+        if row.ligament in failed and row.side != "interosseous":
+            add(row.ligament, _ligament, row, placer, "band")
+    for row in fas.itertuples():
+        if row.band in failed:
+            add(row.band, _fascia, row, placer, "band")
+    give_up()
+    out = {name: out[name] for name in list(ligs.ligament) + list(tens.tendon) + list(fas.band) if name in out}
+    _log("round bands", t0, verbose)
     checks = check(out, bones, skin)
     tab = table(out).join(checks)
     _log("checked", t0, verbose)

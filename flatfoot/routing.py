@@ -9,7 +9,7 @@ smoothed, and is continued straight along the cut normal to ``end_gap_mm`` below
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import scipy.sparse as sp
@@ -49,20 +49,23 @@ def _mesh_samples(mesh, step):
 
 def _samples(meshes, lo, hi, step):
     """Fine samples (with their face normals) of the surfaces near the box, and every vertex (with its vertex
-    normal) of those surfaces: the fine ones give distances near a surface, the coarse ones the side far away."""
+    normal) of those surfaces: the fine ones give distances near a surface, the coarse ones the side far away
+    (also when no surface comes near the box: a box deep inside the skin is inside it)."""
     pts, nrm, vx, vn = [], [], [], []
     for m in meshes:
+        x, xn, v, n = _mesh_samples(m, step)
+        vx.append(v)
+        vn.append(n)
         if not box_meets(m, lo, hi):
             continue
-        x, xn, v, n = _mesh_samples(m, step)
         keep = np.all((x >= lo - 2 * step) & (x <= hi + 2 * step), axis=1)
         pts.append(x[keep])
         nrm.append(xn[keep])
-        vx.append(v)
-        vn.append(n)
-    if not pts or not sum(len(p) for p in pts):
+    if not vx:
         return None
-    return cKDTree(np.vstack(pts)), np.vstack(nrm), cKDTree(np.vstack(vx)), np.vstack(vn)
+    fine = np.vstack(pts) if pts else np.zeros((0, 3))
+    return (cKDTree(fine) if len(fine) else None), (np.vstack(nrm) if pts else np.zeros((0, 3))), \
+        cKDTree(np.vstack(vx)), np.vstack(vn)
 
 
 def _signed(samples, P, cap):
@@ -70,11 +73,15 @@ def _signed(samples, P, cap):
     if samples is None:
         return np.full(len(P), np.inf), np.ones(len(P), dtype=bool)
     fine, fine_n, coarse, coarse_n = samples
-    d, i = fine.query(P, distance_upper_bound=cap, workers=-1)
+    if fine is None:
+        d, i = np.full(len(P), np.inf), np.zeros(len(P), dtype=int)
+    else:
+        d, i = fine.query(P, distance_upper_bound=cap, workers=-1)
     near = np.isfinite(d)
     outside = np.empty(len(P), dtype=bool)
     ii = i[near]
-    outside[near] = np.einsum("ij,ij->i", P[near] - fine.data[ii], fine_n[ii]) > 0
+    if near.any():
+        outside[near] = np.einsum("ij,ij->i", P[near] - fine.data[ii], fine_n[ii]) > 0
     _, j = coarse.query(P[~near], workers=-1)
     outside[~near] = np.einsum("ij,ij->i", P[~near] - coarse.data[j], coarse_n[j]) > 0
     return np.where(near, d, cap), outside
@@ -128,6 +135,75 @@ def _resample(path: np.ndarray, step: float) -> np.ndarray:
     return np.column_stack([np.interp(t, s, path[:, k]) for k in range(3)])
 
 
+def _free_grid(anchors: np.ndarray, radius: float, obstacles, skin, params: RouteParams, scale: float,
+               R: np.ndarray, allowed=None):
+    """Grid points (world coordinates, axes ``R``) of a box around ``anchors`` and which of them are free for a
+    tube of ``radius``: outside every obstacle by radius + margin, inside the skin by radius + skin margin, and
+    (optionally) where ``allowed(P)`` holds."""
+    h = params.voxel_mm * scale
+    keep_out = radius + params.margin_mm * scale
+    keep_in = radius + params.skin_margin_mm * scale
+    pts = anchors @ R.T  # grid coordinates
+    lo_g = pts.min(0) - params.box_margin_mm * scale
+    hi_g = pts.max(0) + params.box_margin_mm * scale
+    dims = np.ceil((hi_g - lo_g) / h).astype(int) + 1
+    P = levelset.grid_points(lo_g, h, dims).reshape(-1, 3) @ R
+    lo, hi = P.min(0), P.max(0)
+    d_obs, out_obs = _signed(_samples(obstacles.meshes.values(), lo, hi, h / 2), P, keep_out + 2 * h)
+    d_skin, out_skin = _signed(_samples([skin], lo, hi, h / 2), P, keep_in + 2 * h)
+    free = out_obs & (d_obs >= keep_out) & ~out_skin & (d_skin >= keep_in)
+    if allowed is not None:
+        free &= allowed(P)
+    return P, free.reshape(dims), h, keep_out
+
+
+def _component_graph(P: np.ndarray, free: np.ndarray, h: float, start: np.ndarray, keep_out: float, what: str):
+    """The connected free region around ``start``: its graph, its grid point ids and a KD-tree of its points."""
+    labels, _ = ndimage.label(free, structure=np.ones((3, 3, 3)))
+    flat = labels.ravel()
+    fp = np.flatnonzero(flat)
+    if not len(fp):
+        raise RouteError(f"no soft tissue {keep_out:.1f} mm clear of bones and structures around {what}")
+    _, i0 = cKDTree(P[fp]).query(start)
+    if np.linalg.norm(P[fp[i0]] - start) > 4 * h + keep_out:
+        raise RouteError(f"{what} lies {np.linalg.norm(P[fp[i0]] - start):.1f} mm from any free soft tissue")
+    region = flat == flat[fp[i0]]
+    g, ids = _graph(region.reshape(free.shape), h)
+    return g, ids, cKDTree(P[ids])
+
+
+def _leg(g, src: int, dst_choices: np.ndarray, P_ids: np.ndarray, to: str, radius: float) -> np.ndarray:
+    """Shortest path on ``g`` from node ``src`` to the nearest of ``dst_choices`` (points, in order)."""
+    dist, pred = dijkstra(g, directed=False, indices=src, return_predecessors=True)
+    dst = int(dst_choices[np.argmin(dist[dst_choices])])
+    if not np.isfinite(dist[dst]):
+        raise RouteError(f"no free path of radius {radius:.1f} mm to {to}")
+    leg = [dst]
+    while leg[-1] != src:
+        leg.append(int(pred[leg[-1]]))
+    return P_ids[np.array(leg[::-1])]
+
+
+def route_between(start: np.ndarray, end: np.ndarray, radius: float, obstacles, skin, params: RouteParams,
+                  scale: float = 1.0, basis: np.ndarray | None = None) -> np.ndarray:
+    """Centre line from ``start`` to ``end`` (both included) through the free soft tissue, points at most
+    ``ring_spacing_mm`` apart (at least three points): a ligament or fascia band run as a tube."""
+    R = np.eye(3) if basis is None else np.asarray(basis, float)
+    # a long band gets a coarser grid (about 60 voxels from end to end), never coarser than a tendon's
+    h = np.clip(np.linalg.norm(end - start) / 60, params.voxel_mm * scale, RouteParams.voxel_mm * scale)
+    params = replace(params, voxel_mm=h / scale)
+    P, free, h, keep_out = _free_grid(np.vstack([start, end]), radius, obstacles, skin, params, scale, R)
+    g, ids, tree = _component_graph(P, free, h, start, keep_out, "the first attachment")
+    i_end = int(tree.query(end)[1])
+    if np.linalg.norm(P[ids[i_end]] - end) > 4 * h + keep_out:
+        raise RouteError("the second attachment is not reachable through free soft tissue")
+    leg = _leg(g, int(tree.query(start)[1]), np.array([i_end]), P[ids], "the second attachment", radius)
+    path = _without_loops(np.vstack([start, leg, end]), 1.01 * np.sqrt(3) * h)
+    path = _smooth(path, params.smoothing_passes)
+    length = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
+    return _resample(path, min(params.ring_spacing_mm * scale, length / 2))
+
+
 def route(start: np.ndarray, landmarks: list[np.ndarray], cut_point: np.ndarray, cut_normal: np.ndarray,
           radius: float, obstacles, skin, params: RouteParams, scale: float = 1.0,
           basis: np.ndarray | None = None) -> np.ndarray:
@@ -136,39 +212,13 @@ def route(start: np.ndarray, landmarks: list[np.ndarray], cut_point: np.ndarray,
     ``basis`` (rows: three orthonormal directions, e.g. the foot frame's long, medial and up axes) orients the grid,
     so that the path does not depend on how the scan is oriented; without it the grid follows x, y, z."""
     R = np.eye(3) if basis is None else np.asarray(basis, float)
-    h = params.voxel_mm * scale
-    keep_out = radius + params.margin_mm * scale
-    keep_in = radius + params.skin_margin_mm * scale
     end_depth = params.end_gap_mm * scale
     top = [start] + list(landmarks)
     last = top[-1]
     foot_on_cut = last - ((last - cut_point) @ cut_normal) * cut_normal
-    pts = np.vstack(top + [foot_on_cut]) @ R.T  # grid coordinates
-    lo_g = pts.min(0) - params.box_margin_mm * scale
-    hi_g = pts.max(0) + params.box_margin_mm * scale
-    dims = np.ceil((hi_g - lo_g) / h).astype(int) + 1
-    P = levelset.grid_points(lo_g, h, dims).reshape(-1, 3) @ R  # world coordinates
-    lo, hi = P.min(0), P.max(0)
-    below = (P - cut_point) @ cut_normal < -end_depth
-    d_obs, out_obs = _signed(_samples(obstacles.meshes.values(), lo, hi, h / 2), P, keep_out + 2 * h)
-    d_skin, out_skin = _signed(_samples([skin], lo, hi, h / 2), P, keep_in + 2 * h)
-    free = below & out_obs & (d_obs >= keep_out) & ~out_skin & (d_skin >= keep_in)
-    free = free.reshape(dims)
-    labels, _ = ndimage.label(free, structure=np.ones((3, 3, 3)))
-    flat = labels.ravel()
-    fp = np.flatnonzero(flat)
-    if not len(fp):
-        raise RouteError(f"no free soft tissue of radius {radius:.1f} mm around the insertion")
-    tree_free = cKDTree(P[fp])
-    _, i0 = tree_free.query(start)
-    comp = flat[fp[i0]]
-    if np.linalg.norm(P[fp[i0]] - start) > 4 * h + keep_out:
-        raise RouteError(f"the insertion lies {np.linalg.norm(P[fp[i0]] - start):.1f} mm from any free soft tissue")
-    region = flat == comp
-    g, ids = _graph(region.reshape(dims), h)
-    node_of = -np.ones(region.size, dtype=np.int64)
-    node_of[ids] = np.arange(len(ids))
-    tree_region = cKDTree(P[ids])
+    P, free, h, keep_out = _free_grid(np.vstack(top + [foot_on_cut]), radius, obstacles, skin, params, scale, R,
+                                      lambda X: (X - cut_point) @ cut_normal < -end_depth)
+    g, ids, tree_region = _component_graph(P, free, h, start, keep_out, "the insertion")
     path_nodes = [int(tree_region.query(start)[1])]
     for mark in landmarks:
         path_nodes.append(int(tree_region.query(mark)[1]))
@@ -176,19 +226,9 @@ def route(start: np.ndarray, landmarks: list[np.ndarray], cut_point: np.ndarray,
     targets = np.flatnonzero(heights >= heights.max() - 1.5 * h)
     legs = []
     for k in range(len(path_nodes)):
-        src = path_nodes[k]
-        dist, pred = dijkstra(g, directed=False, indices=src, return_predecessors=True)
-        if k + 1 < len(path_nodes):
-            dst = path_nodes[k + 1]
-        else:
-            dst = int(targets[np.argmin(dist[targets])])
-        if not np.isfinite(dist[dst]):
-            to = f"landmark {k + 1}" if k + 1 < len(path_nodes) else "the shank cut"
-            raise RouteError(f"no free path of radius {radius:.1f} mm to {to}")
-        leg = [dst]
-        while leg[-1] != src:
-            leg.append(int(pred[leg[-1]]))
-        legs.append(P[ids[np.array(leg[::-1])]])
+        dst = np.array([path_nodes[k + 1]]) if k + 1 < len(path_nodes) else targets
+        to = f"landmark {k + 1}" if k + 1 < len(path_nodes) else "the shank cut"
+        legs.append(_leg(g, path_nodes[k], dst, P[ids], to, radius))
     path = np.vstack([start[None]] + [leg if i == 0 else leg[1:] for i, leg in enumerate(legs)])
     path = _without_loops(path, 1.01 * np.sqrt(3) * h)
     if heights[path_nodes[0]] >= heights.max() - 1.5 * h and len(path) < 2:

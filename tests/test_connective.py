@@ -156,6 +156,38 @@ def test_a_dorsal_strap_across_a_joint_is_closed_clean_and_shares_its_end_faces_
     assert np.isclose(top[:, 2].max(), 5.0 + p.clearance_mm + 2.0, atol=1e-6) or np.isclose(top[:, 2].max(), 7.0)
 
 
+def test_a_round_band_goes_over_a_wall_on_the_joint_and_lands_on_both_bones():
+    """A wall too high for a strap stands on the joint: the round band rises from one block, runs over the wall
+    (clear of it by its radius), comes down onto the other block, and its end faces are the blocks' faces."""
+    raw = _two_blocks()
+    bones = {k: trimesh.Trimesh(*v) for k, v in raw.items()}
+    wall = trimesh.creation.box(extents=[4, 30, 6])
+    wall.apply_translation([0, 0, 8.0])  # from z = 5 (the blocks' tops) to 11, across the whole joint
+    skin = trimesh.creation.box(extents=[80, 50, 60])
+    axes = frame.FootAxes(np.zeros(3), np.array([0.0, 0, 1]), np.array([1.0, 0, 0]), np.array([0.0, 1, 0]))
+    p = connective.ConnectiveParams()
+    obstacles = attachments.Obstacles({**bones, "wall": wall})
+    placer = connective._Placer(bones, skin, axes, obstacles, p, 1.0)
+    row = pd.Series({"ligament": "test_band", "bone_a": "a", "bone_b": "b", "side": "dorsal", "toward": "",
+                     "width_mm": "6", "thickness_mm": "2"})
+    with pytest.raises(connective.ConnectiveError, match="test_band: none of"):
+        connective._ligament(row, placer)  # a strap rises at most overhang_mm = 5 mm
+    s = connective._ligament(row, placer, "band")
+    assert s.shape == "band" and s.mesh.is_watertight and s.mesh.volume > 0
+    assert placer.problems(s)[0] == 0
+    for (lo, hi), patch in zip(s.patch_ranges, s.patches):
+        bone = bones[patch.bone]
+        assert np.allclose(s.mesh.vertices[lo:hi], bone.vertices[np.unique(bone.faces[patch.faces])], atol=0)
+        assert np.all(s.mesh.vertices[lo:hi, 2] == 5.0)
+    assert [pt.bone for pt in s.patches] == ["a", "b"]
+    r = np.sqrt(6 * 2 / np.pi)
+    over = s.centreline[np.abs(s.centreline[:, 0]) < 2.0]
+    assert len(over) and over[:, 2].min() > 11.0 + r  # over the wall's top, its radius clear of it
+    _, dist, _ = trimesh.proximity.closest_point(wall, s.mesh.vertices)
+    assert dist.min() > p.clearance_mm * 0.5
+    assert s.length_mm > 2 * 6.0  # up and down the wall at least
+
+
 def test_a_route_goes_around_an_obstacle_and_ends_under_the_cut():
     block = trimesh.creation.box(extents=[30, 30, 20])
     block.apply_translation([0, 0, 20])
