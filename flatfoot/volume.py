@@ -1,0 +1,305 @@
+"""One conforming, region-tagged tetrahedral mesh of the whole foot (paper §II.C).
+
+All closed surfaces — the skin (whose cap on the shank cut includes the tibia and fibula caps), the bones and the
+ligaments, tendons and fascia bands of chapter 2 — are merged into one piecewise-linear complex (PLC): coincident
+vertices become one node and a face shared by two surfaces (a structure's end face is a bone face; a bone cap is
+also a face of the skin's cap) appears once, as the interface of the two regions. TetGen meshes it with one seed
+per region (``A``: region attribute per tet) and without splitting the input faces (``Y``), so every interface
+keeps its input nodes and the regions share them (tooling.md §4.1).
+
+Units: the mesh boundary is in mm (``nodes_mm``); :attr:`VolumeMesh.nodes_m` gives SI for the solver.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import trimesh
+from scipy import sparse
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
+
+SOFT_TISSUE = "soft_tissue"
+
+
+class VolumeMeshError(RuntimeError):
+    """TetGen refused or failed on the input; names the surfaces involved where they are known."""
+
+
+@dataclass(frozen=True)
+class MeshParams:
+    """TetGen quality and size controls (profile parameters)."""
+
+    radius_edge: float = 1.6  #: bound on a tet's circumradius / shortest edge (TetGen ``q``)
+    min_dihedral_deg: float = 10.0  #: TetGen's dihedral-angle bound (the ``/`` part of ``q``)
+    soft_tissue_max_volume_mm3: float = 0.0  #: largest soft-tissue tet (0: no bound)
+    bone_max_volume_mm3: float = 0.0  #: largest bone tet (0: no bound)
+
+
+@dataclass
+class PLC:
+    points_mm: np.ndarray  #: (n, 3)
+    faces: np.ndarray  #: (m, 3)
+    face_marker: np.ndarray  #: (m,) 1 skin, 2 bone, 3 structure (the first surface a face came from)
+    face_surface: np.ndarray  #: (m,) index into ``regions`` of the surface each face came from
+    regions: list[str]  #: region names; region id = index + 1
+    materials: list[str]  #: material per region
+    seeds_mm: np.ndarray  #: (len(regions), 3) a point inside each region
+    surface_volume_mm3: np.ndarray  #: per region: the volume its closed surface encloses (soft tissue: the rest)
+    vertex_of: dict[str, np.ndarray]  #: per surface: its vertices' node ids
+
+
+@dataclass
+class VolumeMesh:
+    nodes_mm: np.ndarray  #: (n, 3)
+    tets: np.ndarray  #: (m, 4), positively oriented
+    region: np.ndarray  #: (m,) region index into ``regions``
+    regions: list[str]
+    materials: list[str]  #: material per region (``data/materials.csv`` names)
+    node_sets: dict[str, np.ndarray] = field(default_factory=dict)  #: named node sets (to come: fixed, plantar)
+
+    @property
+    def nodes_m(self) -> np.ndarray:
+        return self.nodes_mm * 1e-3
+
+    def material_of_tet(self) -> np.ndarray:
+        return np.asarray(self.materials, dtype=object)[self.region]
+
+
+def _interior_point(mesh: trimesh.Trimesh, others: list[trimesh.Trimesh]) -> np.ndarray:
+    """A point well inside the closed ``mesh`` (halfway through it, inward from one of its largest faces) and
+    inside none of ``others``."""
+    order = np.argsort(-mesh.area_faces, kind="stable")[:64]
+    c = mesh.triangles_center[order]
+    n = mesh.face_normals[order]
+    loc, ray, _ = mesh.ray.intersects_location(c - 1e-6 * n, -n, multiple_hits=True)
+    for k in range(len(order)):
+        hits = loc[ray == k]
+        d = np.einsum("ij,j->i", hits - c[k], -n[k]) if len(hits) else np.array([])
+        d = d[d > 1e-6]
+        if not len(d):
+            continue
+        p = c[k] - 0.5 * d.min() * n[k]
+        if mesh.contains(p[None])[0] and not any(o.contains(p[None])[0] for o in others):
+            return p
+    raise VolumeMeshError("no interior point found")
+
+
+def build_plc(skin: trimesh.Trimesh, bones: dict[str, trimesh.Trimesh],
+              structures: dict[str, tuple[str, trimesh.Trimesh]]) -> PLC:
+    """The merged PLC of the skin, the bones and the structures (``name -> (material, closed mesh)``)."""
+    surfaces = [("skin", SOFT_TISSUE, skin, 1)] + [(n, "bone", m, 2) for n, m in bones.items()] \
+        + [(n, mat, m, 3) for n, (mat, m) in structures.items()]
+    offs = np.cumsum([0] + [len(s[2].vertices) for s in surfaces])
+    V = np.vstack([s[2].vertices for s in surfaces])
+    nodes, inv = np.unique(V, axis=0, return_inverse=True)  # exactly coincident vertices become one node
+    inv = inv.ravel()
+    F = np.vstack([inv[s[2].faces + o] for s, o in zip(surfaces, offs[:-1])])
+    marker = np.concatenate([np.full(len(s[2].faces), s[3]) for s in surfaces])
+    owner = np.concatenate([np.full(len(s[2].faces), k) for k, s in enumerate(surfaces)])
+    degenerate = (F[:, 0] == F[:, 1]) | (F[:, 1] == F[:, 2]) | (F[:, 0] == F[:, 2])
+    if degenerate.any():
+        bad = sorted({surfaces[owner[i]][0] for i in np.flatnonzero(degenerate)})
+        raise VolumeMeshError(f"faces collapse when coincident vertices are merged, in: {', '.join(bad)}")
+    _, first = np.unique(np.sort(F, axis=1), axis=0, return_index=True)
+    first = np.sort(first)  # a face shared by two surfaces is kept once (the first surface's copy)
+    vertex_of = {s[0]: inv[o:o + len(s[2].vertices)] for s, o in zip(surfaces, offs[:-1])}
+    inner = [s[2] for s in surfaces[1:]]
+    seeds, vols = [], []
+    for k, (name, _, mesh, _) in enumerate(surfaces[1:]):
+        near = [m for j, m in enumerate(inner) if j != k and _boxes_meet(m, mesh)]
+        try:
+            seeds.append(_interior_point(mesh, near))
+        except VolumeMeshError as exc:
+            raise VolumeMeshError(f"{name}: {exc} (is the surface closed and outward?)") from exc
+        vols.append(mesh.volume)
+    seeds.insert(0, _soft_tissue_seed(skin, inner))
+    vols.insert(0, skin.volume - sum(vols))
+    return PLC(nodes, F[first], marker[first], owner[first], [s[0] for s in surfaces], [s[1] for s in surfaces],
+               np.array(seeds), np.array(vols), vertex_of)
+
+
+def _boxes_meet(a: trimesh.Trimesh, b: trimesh.Trimesh) -> bool:
+    return bool(np.all(a.bounds[0] <= b.bounds[1]) and np.all(a.bounds[1] >= b.bounds[0]))
+
+
+def _soft_tissue_seed(skin: trimesh.Trimesh, inner: list[trimesh.Trimesh]) -> np.ndarray:
+    """A point just inside the skin (0.3 of the way to the nearest inner surface along the inward normal)."""
+    order = np.argsort(-skin.area_faces, kind="stable")[:64]
+    for f in order:
+        c, n = skin.triangles_center[f], skin.face_normals[f]
+        for depth in (0.5, 0.3, 0.15):
+            p = c - depth * n
+            if skin.contains(p[None])[0] and not any(m.contains(p[None])[0] for m in inner):
+                return p
+    raise VolumeMeshError("skin: no point found inside the skin and outside every bone and structure")
+
+
+_TETGEN = """
+import resource, sys, numpy as np, tetgen
+soft, hard = resource.getrlimit(resource.RLIMIT_AS)
+limit = int(float(sys.argv[3]) * 2**30)
+limit = limit if hard == resource.RLIM_INFINITY else min(limit, hard)
+resource.setrlimit(resource.RLIMIT_AS, (limit, hard))  # TetGen on bad input can take all memory
+d = np.load(sys.argv[1])
+gen = tetgen.TetGen(d["points"], d["faces"].astype(np.int32))
+for k, (seed, vmax) in enumerate(zip(d["seeds"], d["max_volume"])):
+    gen.add_region(k + 1, seed, float(vmax))
+try:
+    nodes, tets, attr, _ = gen.tetrahedralize(switches=str(d["switches"]))
+except RuntimeError as exc:
+    print("TETGEN-ERROR", exc)
+    sys.exit(3)
+np.savez(sys.argv[2] + ".part.npz", nodes=nodes, tets=tets, attr=attr)
+"""
+
+
+def _run_tetgen(script: str, arrays: dict, timeout_s: float, memory_GiB: float) -> tuple[dict | None, str, Path]:
+    """Run a TetGen script in a subprocess inside a temporary folder (TetGen can abort the interpreter on bad
+    input, and some switches write files into the working directory)."""
+    import subprocess  # noqa: PLC0415
+    import sys  # noqa: PLC0415
+    import tempfile  # noqa: PLC0415
+
+    tmp = Path(tempfile.mkdtemp(prefix="flatfoot-tetgen-"))
+    np.savez(tmp / "plc.npz", **arrays)
+    try:
+        r = subprocess.run([sys.executable, "-c", script, str(tmp / "plc.npz"), str(tmp / "mesh"), str(memory_GiB)],
+                           cwd=tmp, capture_output=True, text=True, timeout=timeout_s)
+        log = (r.stdout + r.stderr).strip()
+    except subprocess.TimeoutExpired:
+        log = f"TETGEN-ERROR no answer within {timeout_s:.0f} s"
+    out = tmp / "mesh.part.npz"
+    result = dict(np.load(out)) if out.exists() else None
+    return result, log, tmp
+
+
+def tetrahedralize(plc: PLC, params: MeshParams | None = None, timeout_s: float = 900.0,
+                   memory_GiB: float = 8.0) -> tuple[VolumeMesh, dict]:
+    """Mesh the PLC with TetGen (``pq…/…AYQ``, ``a`` with per-region volume bounds) in a subprocess. Returns the
+    mesh and timing figures; a TetGen failure or crash is raised as :class:`VolumeMeshError`."""
+    import shutil  # noqa: PLC0415
+
+    p = params or MeshParams()
+    t0 = time.perf_counter()
+    vmax = [p.soft_tissue_max_volume_mm3 if m == SOFT_TISSUE else p.bone_max_volume_mm3 if m == "bone" else 0.0
+            for m in plc.materials]
+    switches = f"pq{p.radius_edge}/{p.min_dihedral_deg}AYQ" + ("a" if max(vmax) > 0 else "")
+    arrays = {"points": plc.points_mm, "faces": plc.faces, "seeds": plc.seeds_mm,
+              "max_volume": np.where(np.array(vmax) > 0, vmax, -1.0), "switches": np.array(switches)}
+    result, log, tmp = _run_tetgen(_TETGEN, arrays, timeout_s, memory_GiB)
+    shutil.rmtree(tmp, ignore_errors=True)
+    if result is None:
+        why = next((line.split("TETGEN-ERROR", 1)[1].strip() for line in log.splitlines() if "TETGEN-ERROR" in line),
+                   "the TetGen process ended without a mesh: " + (log.splitlines()[-1] if log else "no output"))
+        raise VolumeMeshError(f"TetGen failed on the merged surfaces ({why}); run flatfoot.volume.diagnose(plc) "
+                              "to list the surfaces that intersect")
+    nodes, tets = np.asarray(result["nodes"], float), np.asarray(result["tets"], dtype=np.int64)
+    region = np.rint(np.asarray(result["attr"]).ravel()).astype(int) - 1
+    X = nodes[tets]
+    vol6 = np.einsum("ij,ij->i", np.cross(X[:, 1] - X[:, 0], X[:, 2] - X[:, 0]), X[:, 3] - X[:, 0])
+    tets[vol6 < 0] = tets[vol6 < 0][:, [0, 2, 1, 3]]
+    mesh = VolumeMesh(nodes, tets, region, list(plc.regions), list(plc.materials))
+    return mesh, {"meshing_time_s": time.perf_counter() - t0, "switches": switches}
+
+
+# ----------------------------------------------------------------------------- quality
+
+
+def tet_volumes(nodes: np.ndarray, tets: np.ndarray) -> np.ndarray:
+    X = nodes[tets]
+    return np.einsum("ij,ij->i", np.cross(X[:, 1] - X[:, 0], X[:, 2] - X[:, 0]), X[:, 3] - X[:, 0]) / 6.0
+
+
+def dihedral_angles_deg(nodes: np.ndarray, tets: np.ndarray) -> np.ndarray:
+    """The six dihedral angles of every tet (degrees), (m, 6)."""
+    X = nodes[tets]
+    faces = np.array([[1, 2, 3], [0, 3, 2], [0, 1, 3], [0, 2, 1]])  # face k opposite vertex k, outward
+    nrm = np.stack([np.cross(X[:, f[1]] - X[:, f[0]], X[:, f[2]] - X[:, f[0]]) for f in faces], axis=1)
+    nrm /= np.linalg.norm(nrm, axis=2, keepdims=True)
+    pairs = [(0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)]
+    cos = np.stack([-np.einsum("ij,ij->i", nrm[:, a], nrm[:, b]) for a, b in pairs], axis=1)
+    return np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+
+
+def radius_edge_ratio(nodes: np.ndarray, tets: np.ndarray) -> np.ndarray:
+    """Circumradius / shortest edge of every tet (√(3/8) ≈ 0.612 for the regular tet)."""
+    X = nodes[tets]
+    a, b, c = X[:, 1] - X[:, 0], X[:, 2] - X[:, 0], X[:, 3] - X[:, 0]
+    num = (np.einsum("ij,ij->i", a, a)[:, None] * np.cross(b, c) + np.einsum("ij,ij->i", b, b)[:, None]
+           * np.cross(c, a) + np.einsum("ij,ij->i", c, c)[:, None] * np.cross(a, b))
+    R = np.linalg.norm(num, axis=1) / (2 * np.abs(np.einsum("ij,ij->i", a, np.cross(b, c))))
+    edges = np.stack([np.linalg.norm(X[:, i] - X[:, j], axis=1)
+                      for i, j in ((0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3))], axis=1)
+    return R / edges.min(axis=1)
+
+
+def region_components(tets: np.ndarray, region: np.ndarray, n_regions: int) -> np.ndarray:
+    """Number of face-connected components of each region's tets."""
+    faces = np.sort(np.vstack([tets[:, [1, 2, 3]], tets[:, [0, 2, 3]], tets[:, [0, 1, 3]], tets[:, [0, 1, 2]]]), axis=1)
+    owner = np.tile(np.arange(len(tets)), 4)
+    _, inv, cnt = np.unique(faces, axis=0, return_inverse=True, return_counts=True)
+    inv = inv.ravel()
+    order = np.argsort(inv, kind="stable")
+    inner = np.flatnonzero(cnt == 2)
+    pos = np.searchsorted(inv[order], inner)
+    a, b = owner[order[pos]], owner[order[pos + 1]]
+    same = region[a] == region[b]
+    g = sparse.coo_matrix((np.ones(same.sum()), (a[same], b[same])), shape=(len(tets), len(tets)))
+    _, label = connected_components(g, directed=False)
+    out = np.zeros(n_regions, dtype=int)
+    for r in range(n_regions):
+        out[r] = len(np.unique(label[region == r]))
+    return out
+
+
+def duplicate_nodes(nodes: np.ndarray, tol_mm: float = 1e-6) -> int:
+    """Number of node pairs closer than ``tol_mm``."""
+    return len(cKDTree(nodes).query_pairs(tol_mm))
+
+
+# ----------------------------------------------------------------------------- diagnosis
+
+
+_DIAGNOSE = """
+import resource, sys, numpy as np, tetgen
+soft, hard = resource.getrlimit(resource.RLIMIT_AS)
+limit = int(float(sys.argv[3]) * 2**30)
+limit = limit if hard == resource.RLIM_INFINITY else min(limit, hard)
+resource.setrlimit(resource.RLIMIT_AS, (limit, hard))
+d = np.load(sys.argv[1])
+gen = tetgen.TetGen(d["points"], d["faces"].astype(np.int32))
+gen.tetrahedralize(switches="pdQ")
+"""
+
+
+def diagnose(plc: PLC, timeout_s: float = 600.0, memory_GiB: float = 6.0) -> dict:
+    """TetGen's intersection check (``d``), run in a subprocess in a temporary folder (the switch can crash the
+    interpreter and writes ``tetgen-tmpfile_skipped.*`` into the working directory): the input faces it skips,
+    by surface. Returns ``{"n_faces": k, "surfaces": {name: k_name}, "output": TetGen's last lines}``."""
+    import shutil  # noqa: PLC0415
+
+    _, log, tmp = _run_tetgen(_DIAGNOSE, {"points": plc.points_mm, "faces": plc.faces}, timeout_s, memory_GiB)
+    try:
+        face_file, node_file = tmp / "tetgen-tmpfile_skipped.face", tmp / "tetgen-tmpfile_skipped.node"
+        out = log.splitlines()[-5:]
+        if not face_file.exists():
+            return {"n_faces": 0, "surfaces": {}, "output": out}
+        nodes = np.loadtxt(node_file, skiprows=1, comments="#", ndmin=2)[:, 1:4]
+        faces = np.loadtxt(face_file, skiprows=1, comments="#", ndmin=2)[:, 1:4].astype(int)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    base = 0 if faces.min() == 0 else 1
+    tri = nodes[faces - base]
+    # back to the PLC's faces by their vertex coordinates
+    ids = cKDTree(plc.points_mm).query(tri.reshape(-1, 3))[1].reshape(-1, 3)
+    key = {tuple(sorted(f)): i for i, f in enumerate(plc.faces.tolist())}
+    hit = [key.get(tuple(sorted(f)), -1) for f in ids.tolist()]
+    names: dict[str, int] = {}
+    for i in hit:
+        name = "(not an input face)" if i < 0 else plc.regions[plc.face_surface[i]]
+        names[name] = names.get(name, 0) + 1
+    return {"n_faces": len(hit), "surfaces": names, "output": out}
