@@ -69,23 +69,47 @@ class VolumeMesh:
         return np.asarray(self.materials, dtype=object)[self.region]
 
 
+def _ray_distances(mesh: trimesh.Trimesh, origin: np.ndarray, direction: np.ndarray) -> np.ndarray:
+    """Distances along the ray to every face it crosses (Möller–Trumbore over all faces)."""
+    T = mesh.triangles
+    e1, e2 = T[:, 1] - T[:, 0], T[:, 2] - T[:, 0]
+    pv = np.cross(direction, e2)
+    det = np.einsum("ij,ij->i", e1, pv)
+    ok = np.abs(det) > 1e-14
+    inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
+    tv = origin - T[:, 0]
+    u = np.einsum("ij,ij->i", tv, pv) * inv
+    qv = np.cross(tv, e1)
+    v = (qv @ direction) * inv
+    t = np.einsum("ij,ij->i", e2, qv) * inv
+    hit = ok & (u >= 0) & (v >= 0) & (u + v <= 1) & (t > 1e-9)
+    return t[hit]
+
+
+def _inside(mesh: trimesh.Trimesh, p: np.ndarray) -> bool:
+    """Whether p lies inside the closed mesh (odd number of crossings along two skew rays, both agreeing)."""
+    votes = [len(_ray_distances(mesh, p, d / np.linalg.norm(d))) % 2 == 1
+             for d in (np.array([0.5773, 0.5774, 0.5775]), np.array([-0.3, 0.8, -0.52]))]
+    return votes[0] and votes[1]
+
+
 def _interior_point(mesh: trimesh.Trimesh, others: list[trimesh.Trimesh]) -> np.ndarray:
     """A point well inside the closed ``mesh`` (halfway through it, inward from one of its largest faces) and
     inside none of ``others``."""
-    order = np.argsort(-mesh.area_faces, kind="stable")[:64]
-    c = mesh.triangles_center[order]
-    n = mesh.face_normals[order]
-    loc, ray, _ = mesh.ray.intersects_location(c - 1e-6 * n, -n, multiple_hits=True)
-    for k in range(len(order)):
-        hits = loc[ray == k]
-        d = np.einsum("ij,j->i", hits - c[k], -n[k]) if len(hits) else np.array([])
+    for f in np.argsort(-mesh.area_faces, kind="stable")[:64]:
+        c, n = mesh.triangles_center[f], mesh.face_normals[f]
+        d = _ray_distances(mesh, c - 1e-7 * n, -n)
         d = d[d > 1e-6]
         if not len(d):
             continue
-        p = c[k] - 0.5 * d.min() * n[k]
-        if mesh.contains(p[None])[0] and not any(o.contains(p[None])[0] for o in others):
+        p = c - 0.5 * d.min() * n
+        if _inside(mesh, p) and not any(_inside(o, p) for o in others if _in_box(o, p)):
             return p
     raise VolumeMeshError("no interior point found")
+
+
+def _in_box(mesh: trimesh.Trimesh, p: np.ndarray) -> bool:
+    return bool(np.all(p >= mesh.bounds[0]) and np.all(p <= mesh.bounds[1]))
 
 
 def build_plc(skin: trimesh.Trimesh, bones: dict[str, trimesh.Trimesh],
@@ -95,7 +119,9 @@ def build_plc(skin: trimesh.Trimesh, bones: dict[str, trimesh.Trimesh],
         + [(n, mat, m, 3) for n, (mat, m) in structures.items()]
     offs = np.cumsum([0] + [len(s[2].vertices) for s in surfaces])
     V = np.vstack([s[2].vertices for s in surfaces])
-    nodes, inv = np.unique(V, axis=0, return_inverse=True)  # exactly coincident vertices become one node
+    # vertices that coincide to 1e-9 mm become one node, at coordinates rounded to 1e-9 mm: TetGen fails to locate
+    # points on the shank-cut caps when they are off by round-off (``locate_point_walk``), not when rounded
+    nodes, inv = np.unique(np.round(V, 9), axis=0, return_inverse=True)
     inv = inv.ravel()
     F = np.vstack([inv[s[2].faces + o] for s, o in zip(surfaces, offs[:-1])])
     marker = np.concatenate([np.full(len(s[2].faces), s[3]) for s in surfaces])
@@ -127,13 +153,13 @@ def _boxes_meet(a: trimesh.Trimesh, b: trimesh.Trimesh) -> bool:
 
 
 def _soft_tissue_seed(skin: trimesh.Trimesh, inner: list[trimesh.Trimesh]) -> np.ndarray:
-    """A point just inside the skin (0.3 of the way to the nearest inner surface along the inward normal)."""
-    order = np.argsort(-skin.area_faces, kind="stable")[:64]
-    for f in order:
+    """A point just inside the skin (0.5, 0.3 or 0.15 mm inward from one of its largest faces) and outside every
+    bone and structure."""
+    for f in np.argsort(-skin.area_faces, kind="stable")[:64]:
         c, n = skin.triangles_center[f], skin.face_normals[f]
         for depth in (0.5, 0.3, 0.15):
             p = c - depth * n
-            if skin.contains(p[None])[0] and not any(m.contains(p[None])[0] for m in inner):
+            if _inside(skin, p) and not any(_inside(m, p) for m in inner if _in_box(m, p)):
                 return p
     raise VolumeMeshError("skin: no point found inside the skin and outside every bone and structure")
 
