@@ -324,6 +324,17 @@ class _Placer:
         pool = cand if len(cand) else np.arange(len(x))
         return int(pool[np.argmin(np.linalg.norm(x[pool] - point, axis=1))])
 
+    def override_pair(self, name: str, a: str, b: str, ca: np.ndarray, cb: np.ndarray) -> tuple[int, int] | None:
+        """With an explicit attachment for either end of ``name``: that vertex, and for the other end the candidate
+        nearest to it; None without one."""
+        va, vb = self.override(name, "a", a, ca), self.override(name, "b", b, cb)
+        if va is None and vb is None:
+            return None
+        xa, xb = self.bones[a].vertices, self.bones[b].vertices
+        va = va if va is not None else int(ca[np.argmin(np.linalg.norm(xa[ca] - xb[vb], axis=1))])
+        vb = vb if vb is not None else int(cb[np.argmin(np.linalg.norm(xb[cb] - xa[va], axis=1))])
+        return va, vb
+
     def facing(self, a: str, b: str) -> np.ndarray:
         """Vertices of a whose faces look toward bone b across a gap of at most ``max_plug_gap_mm``."""
         ma, mb = self.bones[a], self.bones[b]
@@ -397,10 +408,9 @@ def _ligament(row, placer: _Placer, shape: str = "strap") -> Structure:
     if not len(ca) or not len(cb):
         raise ConnectiveError(f"{name}: no " + what.format(*((a, b) if not len(ca) else (b, a))))
     xa, xb = placer.bones[a].vertices, placer.bones[b].vertices
-    fixed_a, fixed_b = placer.override(name, "a", a, ca), placer.override(name, "b", b, cb)
-    if fixed_a is not None or fixed_b is not None:
-        pairs = [(fixed_a if fixed_a is not None else int(ca[np.argmin(np.linalg.norm(xa[ca] - xb[fixed_b], axis=1))]),
-                  fixed_b if fixed_b is not None else int(cb[np.argmin(np.linalg.norm(xb[cb] - xa[fixed_a], axis=1))]))]
+    fixed = placer.override_pair(name, a, b, ca, cb)
+    if fixed is not None:
+        pairs = [fixed]
     else:
         sep = None if plug_shape else n
         pairs = [(int(ca[i]), int(cb[j])) for i, j in
@@ -475,20 +485,17 @@ def _band_attempts(name, kind, a, b, n, width, thickness, toward, placer: _Place
     for r_mm in dict.fromkeys((np.sqrt(width * thickness / np.pi), thickness / 2)):
         r = r_mm * scale
         lift = r + 2 * p.clearance_mm * scale
-        ca, cb = placer.candidates(a, n, 2 * r + 2 * p.clearance_mm * scale), \
-            placer.candidates(b, n, 2 * r + 2 * p.clearance_mm * scale)
+        clear = 2 * r + 2 * p.clearance_mm * scale
+        ca, cb = placer.candidates(a, n, clear), placer.candidates(b, n, clear)
         # the riser (radius r, up to lift along n) keeps r + clearance from everything beside it, too
         need = r + p.clearance_mm * scale
         ca = ca[placer.obstacles.distance(xa[ca] + lift * n, 2 * need) >= need]
         cb = cb[placer.obstacles.distance(xb[cb] + lift * n, 2 * need) >= need]
         if not len(ca) or not len(cb):
             continue
-        if (name, "a") in placer.overrides or (name, "b") in placer.overrides:
-            va = placer.override(name, "a", a, ca)
-            vb = placer.override(name, "b", b, cb)
-            va = va if va is not None else int(ca[np.argmin(np.linalg.norm(xa[ca] - xb[vb], axis=1))])
-            vb = vb if vb is not None else int(cb[np.argmin(np.linalg.norm(xb[cb] - xa[va], axis=1))])
-            pairs = [(va, vb)]
+        fixed = placer.override_pair(name, a, b, ca, cb)
+        if fixed is not None:
+            pairs = [fixed]
         else:
             pairs = [(int(ca[i]), int(cb[j])) for i, j in
                      attachments.ranked_pairs(xa[ca], xb[cb], toward, p.nearest_slack_mm * scale, p.band_attempts, n,

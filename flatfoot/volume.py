@@ -22,6 +22,8 @@ from scipy import sparse
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
+from .intersect import boxes_overlap
+
 SOFT_TISSUE = "soft_tissue"
 
 
@@ -136,7 +138,7 @@ def build_plc(skin: trimesh.Trimesh, bones: dict[str, trimesh.Trimesh],
     inner = [s[2] for s in surfaces[1:]]
     seeds, vols = [], []
     for k, (name, _, mesh, _) in enumerate(surfaces[1:]):
-        near = [m for j, m in enumerate(inner) if j != k and _boxes_meet(m, mesh)]
+        near = [m for j, m in enumerate(inner) if j != k and boxes_overlap(m, mesh)]
         try:
             seeds.append(_interior_point(mesh, near))
         except VolumeMeshError as exc:
@@ -146,10 +148,6 @@ def build_plc(skin: trimesh.Trimesh, bones: dict[str, trimesh.Trimesh],
     vols.insert(0, skin.volume - sum(vols))
     return PLC(nodes, F[first], marker[first], owner[first], [s[0] for s in surfaces], [s[1] for s in surfaces],
                np.array(seeds), np.array(vols), vertex_of)
-
-
-def _boxes_meet(a: trimesh.Trimesh, b: trimesh.Trimesh) -> bool:
-    return bool(np.all(a.bounds[0] <= b.bounds[1]) and np.all(a.bounds[1] >= b.bounds[0]))
 
 
 def _soft_tissue_seed(skin: trimesh.Trimesh, inner: list[trimesh.Trimesh]) -> np.ndarray:
@@ -225,9 +223,8 @@ def tetrahedralize(plc: PLC, params: MeshParams | None = None, timeout_s: float 
                               "to list the surfaces that intersect")
     nodes, tets = np.asarray(result["nodes"], float), np.asarray(result["tets"], dtype=np.int64)
     region = np.rint(np.asarray(result["attr"]).ravel()).astype(int) - 1
-    X = nodes[tets]
-    vol6 = np.einsum("ij,ij->i", np.cross(X[:, 1] - X[:, 0], X[:, 2] - X[:, 0]), X[:, 3] - X[:, 0])
-    tets[vol6 < 0] = tets[vol6 < 0][:, [0, 2, 1, 3]]
+    flip = tet_volumes(nodes, tets) < 0
+    tets[flip] = tets[flip][:, [0, 2, 1, 3]]
     mesh = VolumeMesh(nodes, tets, region, list(plc.regions), list(plc.materials))
     return mesh, {"meshing_time_s": time.perf_counter() - t0, "switches": switches}
 

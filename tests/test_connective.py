@@ -188,6 +188,29 @@ def test_a_round_band_goes_over_a_wall_on_the_joint_and_lands_on_both_bones():
     assert s.length_mm > 2 * 6.0  # up and down the wall at least
 
 
+def test_an_explicit_attachment_pins_that_end_and_the_other_end_follows():
+    raw = _two_blocks()
+    bones = {k: trimesh.Trimesh(*v) for k, v in raw.items()}
+    skin = trimesh.creation.box(extents=[80, 50, 50])
+    axes = frame.FootAxes(np.zeros(3), np.array([0.0, 0, 1]), np.array([1.0, 0, 0]), np.array([0.0, 1, 0]))
+    point = np.array([-12.0, 3.0, 5.0])  # on a's dorsal face, well away from the joint
+    overrides = pd.DataFrame([{"structure": "pinned", "end": "a", "x_mm": point[0], "y_mm": point[1],
+                               "z_mm": point[2]}])
+    placer = connective._Placer(bones, skin, axes, attachments.Obstacles(bones), connective.ConnectiveParams(), 1.0,
+                                overrides)
+    row = pd.Series({"ligament": "pinned", "bone_a": "a", "bone_b": "b", "side": "dorsal", "toward": "",
+                     "width_mm": "6", "thickness_mm": "2"})
+    n = np.array([0.0, 0, 1])
+    ca, cb = placer.candidates("a", n, 3.2), placer.candidates("b", n, 3.2)
+    va, vb = placer.override_pair("pinned", "a", "b", ca, cb)
+    xa, xb = bones["a"].vertices, bones["b"].vertices
+    assert va == ca[np.argmin(np.linalg.norm(xa[ca] - point, axis=1))]
+    assert vb == cb[np.argmin(np.linalg.norm(xb[cb] - xa[va], axis=1))]  # b's nearest to the pinned end
+    assert placer.override_pair("other", "a", "b", ca, cb) is None
+    s = connective._ligament(row, placer)
+    assert s.patches[0].vertex == va and placer.problems(s)[0] == 0
+
+
 def test_a_route_goes_around_an_obstacle_and_ends_under_the_cut():
     block = trimesh.creation.box(extents=[30, 30, 20])
     block.apply_translation([0, 0, 20])
