@@ -394,7 +394,7 @@ def _ligament(row, placer: _Placer, shape: str = "strap") -> Structure:
     plug_shape = row.side == "interosseous"
     if shape == "band" and not plug_shape:
         bands = _band_attempts(name, "ligament", a, b, anatomy.direction(axes, row.side), width,
-                               float(row.thickness_mm), toward, placer)
+                               float(row.thickness_mm), toward, placer, float(row.length_max_mm))
         return placer.first_clean(name, bands)
     if plug_shape:
         ca, cb = placer.facing(a, b), placer.facing(b, a)
@@ -442,7 +442,8 @@ def _fascia(row, placer: _Placer, shape: str = "strap") -> Structure:
     n = anatomy.direction(axes, "plantar")
     if shape == "band":
         return placer.first_clean(name, _band_attempts(name, "fascia", a, b, n, float(row.width_mm),
-                                                       float(row.thickness_mm), None, placer))
+                                                       float(row.thickness_mm), None, placer,
+                                                       float(row.length_max_mm)))
     t = float(row.thickness_mm) * scale
     clear = t + 2 * p.clearance_mm * scale
     ca, cb = placer.candidates(a, n, clear), placer.candidates(b, n, clear)
@@ -473,12 +474,12 @@ def _fascia(row, placer: _Placer, shape: str = "strap") -> Structure:
     return placer.first_clean(name, [attempt(int(oa[i]), int(ob[j])) for i, j in pairs[:p.attempts]])
 
 
-def _band_attempts(name, kind, a, b, n, width, thickness, toward, placer: _Placer):
+def _band_attempts(name, kind, a, b, n, width, thickness, toward, placer: _Placer, max_length_mm: float):
     """Placements of a ligament or fascia band as a round band (``tube`` between two patches), for where no strap
     is clean: first with the strap's cross-section (radius √(width·thickness/π)), then with radius thickness/2.
     Each rises from its patch along ``n``, runs along a shortest path through the free soft tissue
-    (``routing.route_between``) and comes down onto the other patch along ``-n``. Yields the attempts lazily (the
-    candidate search costs time)."""
+    (``routing.route_between``) and comes down onto the other patch along ``-n``; a detour longer than the table's
+    length bound is refused. Yields the attempts lazily (the candidate search costs time)."""
     p, scale = placer.p, placer.scale
     xa, xb = placer.bones[a].vertices, placer.bones[b].vertices
     basis = np.vstack([placer.axes.long, placer.axes.medial, placer.axes.up])
@@ -511,9 +512,13 @@ def _band_attempts(name, kind, a, b, n, width, thickness, toward, placer: _Place
                 except routing.RouteError as exc:
                     raise ValueError(str(exc)) from exc
                 mesh, line, ranges, _ = tube(ma, pa, path, r, n, p.tendon.ring_vertices, (mb, pb, n))
+                length = _polyline_length(line)
+                if np.isfinite(max_length_mm) and length > max_length_mm * scale:
+                    raise ValueError(f"would run {length:.0f} mm, over its length bound of "
+                                     f"{max_length_mm * scale:.0f} mm")
                 mesh = _orient(mesh)
-                return None if mesh is None else Structure(name, kind, "band", (a, b), [pa, pb], mesh,
-                                                           _polyline_length(line), line, ranges)
+                return None if mesh is None else Structure(name, kind, "band", (a, b), [pa, pb], mesh, length, line,
+                                                           ranges)
             yield make
 
 

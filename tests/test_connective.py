@@ -169,9 +169,11 @@ def test_a_round_band_goes_over_a_wall_on_the_joint_and_lands_on_both_bones():
     obstacles = attachments.Obstacles({**bones, "wall": wall})
     placer = connective._Placer(bones, skin, axes, obstacles, p, 1.0)
     row = pd.Series({"ligament": "test_band", "bone_a": "a", "bone_b": "b", "side": "dorsal", "toward": "",
-                     "width_mm": "6", "thickness_mm": "2"})
+                     "width_mm": "6", "thickness_mm": "2", "length_min_mm": "1", "length_max_mm": "60"})
     with pytest.raises(connective.ConnectiveError, match="test_band: none of"):
         connective._ligament(row, placer)  # a strap rises at most overhang_mm = 5 mm
+    with pytest.raises(connective.ConnectiveError, match="over its length bound of 10 mm"):
+        connective._ligament(row.replace("60", "10"), placer, "band")  # the detour over the wall is longer
     s = connective._ligament(row, placer, "band")
     assert s.shape == "band" and s.mesh.is_watertight and s.mesh.volume > 0
     assert placer.problems(s)[0] == 0
