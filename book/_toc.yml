@@ -4,4 +4,5 @@ chapters:
   - file: executed/00_patient
   - file: executed/01_surface_meshes
   - file: executed/02_connective_tissue
+  - file: executed/03_volume_mesh
   - file: executed/04_fe_formulation

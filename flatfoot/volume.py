@@ -22,7 +22,7 @@ from scipy import sparse
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
-from .intersect import boxes_overlap
+from .intersect import box_meets, boxes_overlap
 
 SOFT_TISSUE = "soft_tissue"
 
@@ -37,6 +37,7 @@ class MeshParams:
 
     radius_edge: float = 1.6  #: bound on a tet's circumradius / shortest edge (TetGen ``q``)
     min_dihedral_deg: float = 10.0  #: TetGen's dihedral-angle bound (the ``/`` part of ``q``)
+    max_dihedral_deg: float = 150.0  #: TetGen's optimisation target for the largest dihedral angle (``o/``)
     soft_tissue_max_volume_mm3: float = 0.0  #: largest soft-tissue tet (0: no bound)
     bone_max_volume_mm3: float = 0.0  #: largest bone tet (0: no bound)
 
@@ -61,7 +62,9 @@ class VolumeMesh:
     region: np.ndarray  #: (m,) region index into ``regions``
     regions: list[str]
     materials: list[str]  #: material per region (``data/materials.csv`` names)
-    node_sets: dict[str, np.ndarray] = field(default_factory=dict)  #: named node sets (to come: fixed, plantar)
+    #: named node sets: ``fixed`` (tibia and fibula caps), ``plantar`` (contact candidates), ``tendon:<name>``
+    node_sets: dict[str, np.ndarray] = field(default_factory=dict)
+    plantar_area_mm2: np.ndarray = field(default_factory=lambda: np.zeros(0))  #: tributary area per plantar node
 
     @property
     def nodes_m(self) -> np.ndarray:
@@ -105,13 +108,9 @@ def _interior_point(mesh: trimesh.Trimesh, others: list[trimesh.Trimesh]) -> np.
         if not len(d):
             continue
         p = c - 0.5 * d.min() * n
-        if _inside(mesh, p) and not any(_inside(o, p) for o in others if _in_box(o, p)):
+        if _inside(mesh, p) and not any(_inside(o, p) for o in others if box_meets(o, p, p)):
             return p
     raise VolumeMeshError("no interior point found")
-
-
-def _in_box(mesh: trimesh.Trimesh, p: np.ndarray) -> bool:
-    return bool(np.all(p >= mesh.bounds[0]) and np.all(p <= mesh.bounds[1]))
 
 
 def build_plc(skin: trimesh.Trimesh, bones: dict[str, trimesh.Trimesh],
@@ -146,7 +145,8 @@ def build_plc(skin: trimesh.Trimesh, bones: dict[str, trimesh.Trimesh],
         vols.append(mesh.volume)
     seeds.insert(0, _soft_tissue_seed(skin, inner))
     vols.insert(0, skin.volume - sum(vols))
-    return PLC(nodes, F[first], marker[first], owner[first], [s[0] for s in surfaces], [s[1] for s in surfaces],
+    names = [SOFT_TISSUE] + [s[0] for s in surfaces[1:]]  # the skin's region is the soft tissue
+    return PLC(nodes, F[first], marker[first], owner[first], names, [s[1] for s in surfaces],
                np.array(seeds), np.array(vols), vertex_of)
 
 
@@ -157,17 +157,20 @@ def _soft_tissue_seed(skin: trimesh.Trimesh, inner: list[trimesh.Trimesh]) -> np
         c, n = skin.triangles_center[f], skin.face_normals[f]
         for depth in (0.5, 0.3, 0.15):
             p = c - depth * n
-            if _inside(skin, p) and not any(_inside(m, p) for m in inner if _in_box(m, p)):
+            if _inside(skin, p) and not any(_inside(m, p) for m in inner if box_meets(m, p, p)):
                 return p
     raise VolumeMeshError("skin: no point found inside the skin and outside every bone and structure")
 
 
-_TETGEN = """
+_PREAMBLE = """
 import resource, sys, numpy as np, tetgen
 soft, hard = resource.getrlimit(resource.RLIMIT_AS)
 limit = int(float(sys.argv[3]) * 2**30)
 limit = limit if hard == resource.RLIM_INFINITY else min(limit, hard)
 resource.setrlimit(resource.RLIMIT_AS, (limit, hard))  # TetGen on bad input can take all memory
+"""
+
+_TETGEN = _PREAMBLE + """
 d = np.load(sys.argv[1])
 gen = tetgen.TetGen(d["points"], d["faces"].astype(np.int32))
 for k, (seed, vmax) in enumerate(zip(d["seeds"], d["max_volume"])):
@@ -203,7 +206,7 @@ def _run_tetgen(script: str, arrays: dict, timeout_s: float, memory_GiB: float) 
 
 def tetrahedralize(plc: PLC, params: MeshParams | None = None, timeout_s: float = 900.0,
                    memory_GiB: float = 8.0) -> tuple[VolumeMesh, dict]:
-    """Mesh the PLC with TetGen (``pq…/…AYQ``, ``a`` with per-region volume bounds) in a subprocess. Returns the
+    """Mesh the PLC with TetGen (``pq…/…o/…AYQ``, ``a`` with per-region volume bounds) in a subprocess. Returns the
     mesh and timing figures; a TetGen failure or crash is raised as :class:`VolumeMeshError`."""
     import shutil  # noqa: PLC0415
 
@@ -211,7 +214,7 @@ def tetrahedralize(plc: PLC, params: MeshParams | None = None, timeout_s: float 
     t0 = time.perf_counter()
     vmax = [p.soft_tissue_max_volume_mm3 if m == SOFT_TISSUE else p.bone_max_volume_mm3 if m == "bone" else 0.0
             for m in plc.materials]
-    switches = f"pq{p.radius_edge}/{p.min_dihedral_deg}AYQ" + ("a" if max(vmax) > 0 else "")
+    switches = f"pq{p.radius_edge}/{p.min_dihedral_deg}o/{p.max_dihedral_deg}AYQ" + ("a" if max(vmax) > 0 else "")
     arrays = {"points": plc.points_mm, "faces": plc.faces, "seeds": plc.seeds_mm,
               "max_volume": np.where(np.array(vmax) > 0, vmax, -1.0), "switches": np.array(switches)}
     result, log, tmp = _run_tetgen(_TETGEN, arrays, timeout_s, memory_GiB)
@@ -222,7 +225,13 @@ def tetrahedralize(plc: PLC, params: MeshParams | None = None, timeout_s: float 
         raise VolumeMeshError(f"TetGen failed on the merged surfaces ({why}); run flatfoot.volume.diagnose(plc) "
                               "to list the surfaces that intersect")
     nodes, tets = np.asarray(result["nodes"], float), np.asarray(result["tets"], dtype=np.int64)
+    n_in = len(plc.points_mm)
+    if len(nodes) < n_in or not np.array_equal(nodes[:n_in], plc.points_mm):
+        raise VolumeMeshError("TetGen moved or renumbered input nodes (the node sets rely on ``Y`` keeping them)")
     region = np.rint(np.asarray(result["attr"]).ravel()).astype(int) - 1
+    # TetGen numbers a space that no seed reaches on its own (past the seeds' ids): such a space is closed in by
+    # bones and structures and is soft tissue (split_pockets makes it a region of its own)
+    region[(region < 0) | (region >= len(plc.regions))] = 0
     flip = tet_volumes(nodes, tets) < 0
     tets[flip] = tets[flip][:, [0, 2, 1, 3]]
     mesh = VolumeMesh(nodes, tets, region, list(plc.regions), list(plc.materials))
@@ -262,21 +271,11 @@ def radius_edge_ratio(nodes: np.ndarray, tets: np.ndarray) -> np.ndarray:
 
 def region_components(tets: np.ndarray, region: np.ndarray, n_regions: int) -> np.ndarray:
     """Number of face-connected components of each region's tets."""
-    faces = np.sort(np.vstack([tets[:, [1, 2, 3]], tets[:, [0, 2, 3]], tets[:, [0, 1, 3]], tets[:, [0, 1, 2]]]), axis=1)
-    owner = np.tile(np.arange(len(tets)), 4)
-    _, inv, cnt = np.unique(faces, axis=0, return_inverse=True, return_counts=True)
-    inv = inv.ravel()
-    order = np.argsort(inv, kind="stable")
-    inner = np.flatnonzero(cnt == 2)
-    pos = np.searchsorted(inv[order], inner)
-    a, b = owner[order[pos]], owner[order[pos + 1]]
+    a, b, _, _ = face_neighbours(tets)
     same = region[a] == region[b]
     g = sparse.coo_matrix((np.ones(same.sum()), (a[same], b[same])), shape=(len(tets), len(tets)))
     _, label = connected_components(g, directed=False)
-    out = np.zeros(n_regions, dtype=int)
-    for r in range(n_regions):
-        out[r] = len(np.unique(label[region == r]))
-    return out
+    return np.array([len(np.unique(label[region == r])) for r in range(n_regions)], dtype=int)
 
 
 def duplicate_nodes(nodes: np.ndarray, tol_mm: float = 1e-6) -> int:
@@ -284,15 +283,189 @@ def duplicate_nodes(nodes: np.ndarray, tol_mm: float = 1e-6) -> int:
     return len(cKDTree(nodes).query_pairs(tol_mm))
 
 
+# ----------------------------------------------------------------------------- pockets and node sets
+
+
+def face_neighbours(tets: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Pairs of tets sharing a face, and the boundary faces: ``(a, b, shared, boundary)``. ``shared`` (k, 3) holds
+    the sorted vertices of the face between ``a[i]`` and ``b[i]``; ``boundary`` (j, 4) holds a tet and its face
+    on the boundary, ordered so that the face normal points out of the tet (tets positively oriented)."""
+    local = np.array([[1, 2, 3], [0, 3, 2], [0, 1, 3], [0, 2, 1]])  # face opposite vertex k, outward
+    faces = np.vstack([tets[:, f] for f in local])
+    owner = np.tile(np.arange(len(tets)), 4)
+    key = np.sort(faces, axis=1)
+    _, inv, cnt = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+    inv = inv.ravel()
+    if cnt.max() > 2:
+        raise VolumeMeshError(f"{int((cnt > 2).sum())} faces are shared by more than two tets: not a manifold mesh")
+    order = np.argsort(inv, kind="stable")
+    pos = np.searchsorted(inv[order], np.flatnonzero(cnt == 2))
+    once = order[np.searchsorted(inv[order], np.flatnonzero(cnt == 1))]
+    return owner[order[pos]], owner[order[pos + 1]], key[order[pos]], np.c_[owner[once], faces[once]]
+
+
+def _rows_in(rows: np.ndarray, table: np.ndarray) -> np.ndarray:
+    """Whether each row of ``rows`` (k, 3) is a row of ``table`` (both sorted within rows)."""
+    view = lambda a: np.ascontiguousarray(a, dtype=np.int64).view([("", np.int64)] * 3).ravel()  # noqa: E731
+    return np.isin(view(rows), view(table))
+
+
+def heal_regions(mesh: VolumeMesh, plc: PLC) -> int:
+    """Make every tet carry the region of the tets it is joined to without crossing an input face.
+
+    Region borders are input (PLC) faces, so tets joined through other faces belong to one region. TetGen's
+    refinement now and then leaves a tet with another region's attribute (seen: one soft-tissue tet inside a
+    tendon). Each such group takes the region that holds most of its volume. Returns the number of tets changed
+    (``mesh.region`` is changed in place)."""
+    a, b, shared, _ = face_neighbours(mesh.tets)
+    free = ~_rows_in(shared, np.sort(plc.faces, axis=1))
+    g = sparse.coo_matrix((np.ones(free.sum()), (a[free], b[free])), shape=(len(mesh.tets),) * 2)
+    _, label = connected_components(g, directed=False)
+    vol = tet_volumes(mesh.nodes_mm, mesh.tets)
+    n_regions = max(len(mesh.regions), int(mesh.region.max()) + 1)
+    share = sparse.coo_matrix((vol, (label, mesh.region)), shape=(label.max() + 1, n_regions)).toarray()
+    best = share.argmax(axis=1)[label]
+    changed = int((best != mesh.region).sum())
+    mesh.region = best
+    return changed
+
+
+def split_pockets(mesh: VolumeMesh) -> int:
+    """Give every soft-tissue component but the largest its own region (``soft_tissue_pocket_<k>``, material soft
+    tissue), so that each region is one connected component. A pocket is tissue closed in by bones and structures,
+    e.g. under a ligament that bridges a joint gap. Returns the number of pockets (``mesh`` is changed in place)."""
+    a, b, _, _ = face_neighbours(mesh.tets)
+    soft = np.flatnonzero(np.asarray(mesh.materials) == SOFT_TISSUE)
+    in_soft = np.isin(mesh.region, soft)
+    keep = in_soft[a] & in_soft[b]
+    g = sparse.coo_matrix((np.ones(keep.sum()), (a[keep], b[keep])), shape=(len(mesh.tets),) * 2)
+    _, label = connected_components(g, directed=False)
+    vol = tet_volumes(mesh.nodes_mm, mesh.tets)
+    comps = np.unique(label[in_soft])
+    size = np.array([vol[label == c].sum() for c in comps])
+    pockets = comps[np.argsort(-size, kind="stable")][1:]
+    for k, c in enumerate(pockets, 1):
+        mesh.region[label == c] = len(mesh.regions)
+        mesh.regions.append(f"soft_tissue_pocket_{k}")
+        mesh.materials.append(SOFT_TISSUE)
+    return len(pockets)
+
+
+@dataclass(frozen=True)
+class NodeSetParams:
+    """Which nodes are fixed, contact candidates or tendon loading nodes (mm at the reference foot length)."""
+
+    plantar_max_height_mm: float = 25.0  #: contact candidates lie at most this far above the lowest skin node
+    plantar_min_cos: float = 0.3  #: and on outer faces facing the ground at least this much (−normal · up)
+    on_cut_mm: float = 1e-6  #: distance from the shank cut plane within which a node is on a cap
+
+
+def node_sets(mesh: VolumeMesh, plc: PLC, cut_point: np.ndarray, cut_normal: np.ndarray, up: np.ndarray,
+              tendon_vertices: dict[str, np.ndarray], params: NodeSetParams | None = None, scale: float = 1.0) -> None:
+    """Fill ``mesh.node_sets`` and ``mesh.plantar_area_mm2`` (in place).
+
+    * ``fixed``: nodes of tibia and fibula tets on the shank cut plane (the caps: the paper's fixed boundary).
+    * ``plantar``: nodes of the outer boundary whose faces face the ground (−n·up ≥ ``plantar_min_cos``) and lie
+      within ``plantar_max_height_mm`` (× ``scale``) above the lowest skin node — the contact candidates — with
+      their tributary areas: a third of each such face's area, projected onto the ground plane (mm²).
+    * ``tendon:<name>``: the nodes of each tendon's end face (``tendon_vertices``: that tendon's surface vertex ids,
+      as in ``tendons.json``), where its force is applied.
+    """
+    p = params or NodeSetParams()
+    cut_normal = np.asarray(cut_normal, float) / np.linalg.norm(cut_normal)
+    up = np.asarray(up, float) / np.linalg.norm(up)
+    sets = {}
+    shank = [k for k, n in enumerate(mesh.regions) if n in ("tibia", "fibula")]
+    if not shank:
+        raise VolumeMeshError("no tibia or fibula region: the fixed boundary (their caps on the shank cut) is missing")
+    nodes = np.unique(mesh.tets[np.isin(mesh.region, shank)])
+    sets["fixed"] = nodes[np.abs((mesh.nodes_mm[nodes] - cut_point) @ cut_normal) < p.on_cut_mm]
+    *_, bnd = face_neighbours(mesh.tets)
+    X = mesh.nodes_mm[bnd[:, 1:]]
+    cross = np.cross(X[:, 1] - X[:, 0], X[:, 2] - X[:, 0])
+    area = 0.5 * np.linalg.norm(cross, axis=1)
+    facing = -(cross @ up) / np.maximum(2 * area, 1e-300)
+    skin_nodes = np.unique(bnd[:, 1:])
+    low = (mesh.nodes_mm[skin_nodes] @ up).min()
+    high = (X @ up).max(axis=1) - low <= p.plantar_max_height_mm * scale
+    plantar = (facing >= p.plantar_min_cos) & high
+    tributary = np.zeros(len(mesh.nodes_mm))
+    np.add.at(tributary, bnd[plantar, 1:].ravel(), np.repeat(area[plantar] * facing[plantar] / 3.0, 3))
+    sets["plantar"] = np.unique(bnd[plantar, 1:])
+    mesh.plantar_area_mm2 = tributary[sets["plantar"]]
+    for name, ids in tendon_vertices.items():
+        if name not in plc.vertex_of:
+            raise VolumeMeshError(f"tendon '{name}': no such surface in the mesh")
+        sets[f"tendon:{name}"] = np.unique(plc.vertex_of[name][np.asarray(ids, dtype=np.int64)])
+    mesh.node_sets = sets
+
+
+def shared_nodes(mesh: VolumeMesh) -> np.ndarray:
+    """(r, r) number of nodes each pair of regions shares (the diagonal: each region's own node count)."""
+    n_regions = len(mesh.regions)
+    pairs = np.unique(np.c_[mesh.tets.ravel(), np.repeat(mesh.region, 4)], axis=0)
+    B = sparse.coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(mesh.nodes_mm), n_regions))
+    return (B.T @ B).toarray().astype(int)
+
+
+def region_table(mesh: VolumeMesh, plc: PLC):
+    """Per region: material, tets, nodes, meshed volume against the volume its surface encloses (mm³, %), connected
+    components and the bones it shares nodes with. Pocket regions are counted with the soft tissue, whose
+    enclosed volume is the skin's minus everything inside it."""
+    import pandas as pd  # noqa: PLC0415
+
+    vol = np.bincount(mesh.region, weights=tet_volumes(mesh.nodes_mm, mesh.tets), minlength=len(mesh.regions))
+    n_tets = np.bincount(mesh.region, minlength=len(mesh.regions))
+    shared = shared_nodes(mesh)
+    bone = [k for k, m in enumerate(mesh.materials) if m == "bone"]
+    comps = region_components(mesh.tets, mesh.region, len(mesh.regions))
+    rows = []
+    for k, name in enumerate(mesh.regions):
+        if k < len(plc.regions):
+            enclosed = plc.surface_volume_mm3[k]
+            meshed = vol[k] + (vol[len(plc.regions):].sum() if k == 0 else 0.0)  # soft tissue with its pockets
+        else:
+            enclosed = meshed = np.nan
+        rows.append({"region": name, "material": mesh.materials[k], "tets": int(n_tets[k]), "nodes": int(shared[k, k]),
+                     "volume_mm3": vol[k], "enclosed_volume_mm3": enclosed,
+                     "volume_error_pct": 100 * (meshed - enclosed) / enclosed, "components": int(comps[k]),
+                     "bones_touched": " – ".join(mesh.regions[b] for b in bone if b != k and shared[k, b])})
+    return pd.DataFrame(rows).set_index("region")
+
+
+def quality(mesh: VolumeMesh) -> dict:
+    """Whole-mesh quality figures: dihedral angles (deg), radius–edge ratio, tet volumes (mm³), duplicates."""
+    vol = tet_volumes(mesh.nodes_mm, mesh.tets)
+    dih = dihedral_angles_deg(mesh.nodes_mm, mesh.tets)
+    return {"min_dihedral_deg": float(dih.min()), "max_dihedral_deg": float(dih.max()),
+            "n_tets_below_5_deg": int((dih.min(axis=1) < 5).sum()),
+            "max_radius_edge": float(radius_edge_ratio(mesh.nodes_mm, mesh.tets).max()),
+            "min_tet_volume_mm3": float(vol.min()), "n_inverted_tets": int((vol <= 0).sum()),
+            "n_duplicate_nodes": duplicate_nodes(mesh.nodes_mm)}
+
+
+def mesh_foot(skin: trimesh.Trimesh, bones: dict[str, trimesh.Trimesh],
+              structures: dict[str, tuple[str, trimesh.Trimesh]], tendons: dict[str, dict], cut_point: np.ndarray,
+              cut_normal: np.ndarray, up: np.ndarray, params: MeshParams | None = None,
+              node_params: NodeSetParams | None = None, scale: float = 1.0) -> tuple[VolumeMesh, PLC, dict]:
+    """The whole step: PLC, TetGen, regions healed and pockets split, node sets. Returns the mesh, its PLC and
+    figures (times in s, TetGen switches, healed tets, pockets)."""
+    t0 = time.perf_counter()
+    plc = build_plc(skin, bones, structures)
+    t1 = time.perf_counter()
+    mesh, info = tetrahedralize(plc, params)
+    info["n_healed_tets"] = heal_regions(mesh, plc)
+    info["n_soft_tissue_pockets"] = split_pockets(mesh)
+    node_sets(mesh, plc, cut_point, cut_normal, up, {n: t["end_vertices"] for n, t in tendons.items()},
+              node_params, scale)
+    info.update(plc_time_s=t1 - t0, meshing_time_s=time.perf_counter() - t0, tetgen_time_s=info["meshing_time_s"])
+    return mesh, plc, info
+
+
 # ----------------------------------------------------------------------------- diagnosis
 
 
-_DIAGNOSE = """
-import resource, sys, numpy as np, tetgen
-soft, hard = resource.getrlimit(resource.RLIMIT_AS)
-limit = int(float(sys.argv[3]) * 2**30)
-limit = limit if hard == resource.RLIM_INFINITY else min(limit, hard)
-resource.setrlimit(resource.RLIMIT_AS, (limit, hard))
+_DIAGNOSE = _PREAMBLE + """
 d = np.load(sys.argv[1])
 gen = tetgen.TetGen(d["points"], d["faces"].astype(np.int32))
 gen.tetrahedralize(switches="pdQ")
@@ -311,11 +484,11 @@ def diagnose(plc: PLC, timeout_s: float = 600.0, memory_GiB: float = 6.0) -> dic
         out = log.splitlines()[-5:]
         if not face_file.exists():
             return {"n_faces": 0, "surfaces": {}, "output": out}
-        nodes = np.loadtxt(node_file, skiprows=1, comments="#", ndmin=2)[:, 1:4]
+        table = np.loadtxt(node_file, skiprows=1, comments="#", ndmin=2)
+        nodes, base = table[:, 1:4], int(table[0, 0])  # the node file says whether numbering starts at 0 or 1
         faces = np.loadtxt(face_file, skiprows=1, comments="#", ndmin=2)[:, 1:4].astype(int)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
-    base = 0 if faces.min() == 0 else 1
     tri = nodes[faces - base]
     # back to the PLC's faces by their vertex coordinates
     ids = cKDTree(plc.points_mm).query(tri.reshape(-1, 3))[1].reshape(-1, 3)
@@ -323,6 +496,7 @@ def diagnose(plc: PLC, timeout_s: float = 600.0, memory_GiB: float = 6.0) -> dic
     hit = [key.get(tuple(sorted(f)), -1) for f in ids.tolist()]
     names: dict[str, int] = {}
     for i in hit:
-        name = "(not an input face)" if i < 0 else plc.regions[plc.face_surface[i]]
+        name = ("(not an input face)" if i < 0 else "skin" if plc.face_surface[i] == 0
+                else plc.regions[plc.face_surface[i]])
         names[name] = names.get(name, 0) + 1
     return {"n_faces": len(hit), "surfaces": names, "output": out}

@@ -8,3 +8,9 @@ min_gap_mm: 1.0
 min_skin_clearance_mm: 1.0
 surface_node_budget: 3000
 keep_phalanges_separate: false
+volume_radius_edge: 2.0
+volume_min_dihedral_deg: 10.0
+volume_soft_tissue_max_volume_mm3: 0.0
+volume_bone_max_volume_mm3: 0.0
+plantar_max_height_mm: 25.0
+fine_max_volume_mm3: 20.0

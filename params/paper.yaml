@@ -10,3 +10,11 @@ min_gap_mm: 1.0
 min_skin_clearance_mm: 1.0
 surface_node_budget: 9000
 keep_phalanges_separate: false
+# 03_volume_mesh: TetGen bounds (radius-edge, dihedral), largest tets per material (0: none), contact candidates,
+# and the largest tet of the finer level shown for convergence studies (about 10x the paper's size)
+volume_radius_edge: 1.6
+volume_min_dihedral_deg: 10.0
+volume_soft_tissue_max_volume_mm3: 0.0
+volume_bone_max_volume_mm3: 0.0
+plantar_max_height_mm: 25.0
+fine_max_volume_mm3: 1.2

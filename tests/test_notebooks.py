@@ -26,6 +26,8 @@ SUMMARY_KEYS = {
                           "envelope_generated"},
     "02_connective_tissue": {"n_ligaments", "n_tendons", "n_fascia_bands", "ligament_length_min_mm",
                              "ligament_length_max_mm", "n_intersections", "tendon_force_total_N"},
+    "03_volume_mesh": {"n_nodes", "n_tets", "n_regions", "n_fixed_nodes", "n_plantar_nodes", "min_dihedral_deg",
+                       "max_radius_edge", "max_region_volume_error_pct", "n_duplicate_nodes", "meshing_time_s"},
     "04_fe_formulation": {"K_vs_skfem_rel_diff", "patch_test_max_error", "bar_rel_error", "csm_decay_max_deviation",
                           "block_force_balance_error_pct", "assembly_s", "factorisation_s", "solve_step_s", "solver"},
 }
@@ -61,6 +63,10 @@ def test_notebooks_run_on_ci_profile(patient, patient_id):
     assert fe["K_vs_skfem_rel_diff"] < 1e-12 and fe["patch_test_max_error"] < 1e-15 and fe["bar_rel_error"] < 1e-10
     assert fe["csm_decay_max_deviation"] < 2e-3 and fe["block_force_balance_error_pct"] < 0.5
     assert fe["solver"].startswith(("pardiso", "cholmod", "superlu"))
+    vm = summary(patient_id, "03_volume_mesh")  # the ci profile's checks of the mesh (sizes are the paper's)
+    assert vm["n_inverted_tets"] == 0 and vm["n_duplicate_nodes"] == 0 and vm["max_region_components"] == 1
+    assert vm["max_region_volume_error_pct"] <= 1.0 and vm["n_ligaments_not_on_their_bones"] == 0
+    assert vm["n_fixed_nodes"] > 0 and vm["n_plantar_nodes"] > 0 and vm["meshing_time_s"] < 60
     s = summary(patient_id, "00_patient")
     assert s["n_bones"] == 28 and s["n_surfaces"] == 29
     if patient_id == "phantom":

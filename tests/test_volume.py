@@ -50,7 +50,7 @@ def test_a_bone_with_a_ligament_in_soft_tissue_meshes_into_three_conforming_regi
     assert lid.is_watertight
     assert np.isin(np.round(patch.vertices, 9).view("f8,f8,f8"), np.round(lid.vertices, 9).view("f8,f8,f8")).all()
     plc = volume.build_plc(skin, {"bone": bone}, {"lig": ("ligament", lid)})
-    assert plc.regions == ["skin", "bone", "lig"] and plc.materials == ["soft_tissue", "bone", "ligament"]
+    assert plc.regions == ["soft_tissue", "bone", "lig"] and plc.materials == ["soft_tissue", "bone", "ligament"]
     assert len(plc.faces) == len(skin.faces) + len(bone.faces) + len(lid.faces) - on.sum()  # shared faces once
     mesh, info = volume.tetrahedralize(plc, volume.MeshParams(radius_edge=1.5, min_dihedral_deg=10.0))
     vols = volume.tet_volumes(mesh.nodes_mm, mesh.tets)
@@ -81,3 +81,110 @@ def test_intersecting_surfaces_are_refused_and_diagnosed_in_a_subprocess(tmp_pat
     report = volume.diagnose(plc)
     assert report["n_faces"] > 0 and {"a", "b"} <= set(report["surfaces"]) <= {"a", "b", "(not an input face)"}
     assert not list(tmp_path.iterdir())  # TetGen's temporary files stay out of the working folder
+
+
+def _grid_box(lo, hi, h: float) -> trimesh.Trimesh:
+    """A closed box surface triangulated on the global grid of spacing ``h`` with each square split along its
+    (min corner, max corner) diagonal, so that two boxes on one grid share identical triangles where they touch."""
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    tris = []
+    for k in range(3):
+        i, j = [a for a in range(3) if a != k]
+        u = np.arange(lo[i], hi[i] + h / 2, h)
+        v = np.arange(lo[j], hi[j] + h / 2, h)
+        for side in (lo[k], hi[k]):
+            for u0, u1 in zip(u[:-1], u[1:]):
+                for v0, v1 in zip(v[:-1], v[1:]):
+                    q = np.zeros((4, 3))
+                    q[:, k] = side
+                    q[:, i] = [u0, u1, u1, u0]
+                    q[:, j] = [v0, v0, v1, v1]
+                    tris += [q[[0, 1, 2]], q[[0, 2, 3]]]
+    tris = np.array(tris)
+    m = trimesh.Trimesh(tris.reshape(-1, 3), np.arange(len(tris) * 3).reshape(-1, 3))
+    m.merge_vertices(digits_vertex=9)
+    trimesh.repair.fix_normals(m)
+    assert m.is_watertight and m.volume > 0
+    return m
+
+
+def _shank_box():
+    """A 40 mm 'skin' cube with a 'tibia' block whose top is part of the skin's top face (the shank cut z = 20)."""
+    skin = _grid_box([-20, -20, -20], [20, 20, 20], 4.0)
+    tibia = _grid_box([-4, -4, 8], [4, 4, 20], 4.0)
+    plc = volume.build_plc(skin, {"tibia": tibia}, {})
+    mesh, _ = volume.tetrahedralize(plc, volume.MeshParams(radius_edge=1.5, min_dihedral_deg=10.0))
+    return skin, tibia, plc, mesh
+
+
+def test_node_sets_fixed_cap_plantar_nodes_with_tributary_areas_and_loading_nodes():
+    skin, tibia, plc, mesh = _shank_box()
+    assert len(plc.faces) == len(skin.faces) + len(tibia.faces) - 8  # the tibia's cap is part of the skin's top
+    volume.node_sets(mesh, plc, cut_point=np.array([0, 0, 20.0]), cut_normal=np.array([0, 0, 1.0]),
+                     up=np.array([0, 0, 1.0]), tendon_vertices={"tibia": np.array([0, 5])})
+    fixed = mesh.nodes_mm[mesh.node_sets["fixed"]]
+    assert len(fixed) == 9 and np.allclose(fixed[:, 2], 20) and np.abs(fixed[:, :2]).max() == 4  # the 3 × 3 cap
+    plantar = mesh.nodes_mm[mesh.node_sets["plantar"]]
+    assert len(plantar) == 11 * 11 and np.allclose(plantar[:, 2], -20)  # the sole only, not the sides
+    area = mesh.plantar_area_mm2
+    assert np.isclose(area.sum(), 40 * 40)  # the tributary areas tile the sole
+    inner = (np.abs(plantar[:, :2]) < 19).all(axis=1)
+    assert np.allclose(area[inner], 16.0)  # a node inside the grid: one 4 × 4 mm square
+    assert np.allclose(mesh.nodes_mm[mesh.node_sets["tendon:tibia"]], tibia.vertices[[0, 5]])
+
+
+def test_regions_are_healed_across_non_input_faces_and_pockets_get_their_own_region():
+    _, _, plc, mesh = _shank_box()
+    good = mesh.region.copy()
+    c = mesh.nodes_mm[mesh.tets].mean(axis=1)
+    wrong = [int(np.argmin(np.linalg.norm(c - [0, 0, 14], axis=1))),  # inside the tibia
+             int(np.argmin(np.linalg.norm(c - [10, 10, -10], axis=1)))]  # in the soft tissue
+    mesh.region[wrong] = 1 - mesh.region[wrong]
+    assert volume.heal_regions(mesh, plc) == 2
+    assert np.array_equal(mesh.region, good)
+    # a hollow bone: its cavity is reached by no seed, so it is soft tissue closed in by bone — a pocket
+    skin = _grid_box([-20, -20, -20], [20, 20, 20], 4.0)
+    outer, cavity = _grid_box([-12, -12, -12], [12, 12, 12], 4.0), _grid_box([-4, -4, -4], [4, 4, 4], 4.0)
+    cavity.invert()
+    shell = trimesh.util.concatenate([outer, cavity])
+    assert np.isclose(shell.volume, 24 ** 3 - 8 ** 3)
+    plc = volume.build_plc(skin, {"shell": shell}, {})
+    mesh, _ = volume.tetrahedralize(plc, volume.MeshParams(radius_edge=1.5, min_dihedral_deg=10.0))
+    assert volume.region_components(mesh.tets, mesh.region, 2).tolist() == [2, 1]  # soft tissue in two pieces
+    assert volume.split_pockets(mesh) == 1
+    assert mesh.regions[2] == "soft_tissue_pocket_1" and mesh.materials[2] == "soft_tissue"
+    vols = np.bincount(mesh.region, weights=volume.tet_volumes(mesh.nodes_mm, mesh.tets))
+    assert np.allclose(vols, [40 ** 3 - 24 ** 3, 24 ** 3 - 8 ** 3, 8 ** 3])
+    assert (volume.region_components(mesh.tets, mesh.region, 3) == 1).all()
+
+
+def test_the_mesh_files_read_back_with_regions_materials_and_node_sets(tmp_path):
+    import meshio
+    import pyvista as pv
+
+    from flatfoot import volume_io
+    from flatfoot.materials import load_materials
+
+    _, _, plc, mesh = _shank_box()
+    volume.node_sets(mesh, plc, np.array([0, 0, 20.0]), np.array([0, 0, 1.0]), np.array([0, 0, 1.0]),
+                     {"tibia": np.array([0, 5])})
+    paths = volume_io.save(mesh, tmp_path)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["volume_mesh.h5", "volume_mesh.npz", "volume_mesh.vtu",
+                                                          "volume_mesh.xdmf", "volume_mesh_legend.json"]
+    back = volume_io.load(tmp_path)
+    assert np.array_equal(back.tets, mesh.tets) and np.array_equal(back.nodes_mm, mesh.nodes_mm)
+    assert back.regions == mesh.regions and back.materials == mesh.materials
+    assert {k: v.tolist() for k, v in back.node_sets.items()} == {k: v.tolist() for k, v in mesh.node_sets.items()}
+    assert np.array_equal(back.plantar_area_mm2, mesh.plantar_area_mm2)
+    names = list(load_materials())
+    expect_material = np.array([names.index(m) + 1 for m in mesh.material_of_tet()])
+    for suffix in ("vtu", "xdmf"):
+        m = meshio.read(paths[suffix])
+        assert np.array_equal(m.cells_dict["tetra"], mesh.tets)
+        assert np.array_equal(m.cell_data["region"][0].ravel(), mesh.region + 1)
+        assert np.array_equal(m.cell_data["material"][0].ravel(), expect_material)
+        assert m.point_data["fixed"].sum() == 9
+    grid = pv.read(paths["vtu"])
+    assert grid.n_cells == len(mesh.tets) and set(np.unique(grid.cell_data["material"])) == {
+        names.index("soft_tissue") + 1, names.index("bone") + 1}
+    assert np.isclose(grid.volume, 40 ** 3)
