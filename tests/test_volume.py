@@ -79,7 +79,7 @@ def test_intersecting_surfaces_are_refused_and_diagnosed_in_a_subprocess(tmp_pat
     with pytest.raises(volume.VolumeMeshError, match="TetGen failed on the merged surfaces"):
         volume.tetrahedralize(plc)
     report = volume.diagnose(plc)
-    assert report["n_faces"] > 0 and {"a", "b"} <= set(report["surfaces"]) <= {"a", "b", "(not an input face)"}
+    assert report["n_faces"] > 0 and set(report["surfaces"]) == {"a", "b"}  # every skipped face traced to its surface
     assert not list(tmp_path.iterdir())  # TetGen's temporary files stay out of the working folder
 
 
