@@ -1,0 +1,124 @@
+"""Balanced standing on the foot mesh (paper §IV): the model of chapter 3's mesh, its run, and its checks.
+
+The shank is held at its cut (the ``fixed`` nodes, CSM with ω), every tendon pulls its end-face nodes along its
+line of action with its Table II force scaled to the body weight, and the rigid ground, pushed up by the body weight,
+meets the ``plantar`` nodes through penalty contact (eq. 4, or the area form). No gravity, as in the paper.
+SI inside (m, N, kg, s); pressures in kPa.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import assembly, constraints, contact, integrate, loads, pressure
+from .materials import Material, load_materials
+from .volume import VolumeMesh
+
+
+@dataclass(frozen=True)
+class StandingParams:
+    """The run's modelling choices (profile parameters); each is one factor of the sensitivity study."""
+
+    body_weight_share: float = 1.0  #: share of the body weight on this foot (the paper: all of it)
+    penalty: str = "paper"  #: "paper": k = p_coef·E per node (eq. 4); "area": pressure k_p·δ × tributary area
+    p_coef: float = 0.1  #: eq. 4's coefficient (SI, see contact.py)
+    area_penalty_Pa_per_m: float = 0.0  #: k_p of the area form; 0: the paper's k spread over the mean area
+    omega: float = 1000.0  #: CSM ω (s⁻¹)
+    damping_scale: float = 1.0  #: multiplies every material's viscous modulus c
+    consistent_mass: bool = True  #: consistent (True) or lumped (False) inertia
+    dt_s: float = 1e-3  #: time step of the implicit scheme
+    t_end_s: float = 0.1  #: the paper's 0.1 s
+    ground_mass_kg: float = 1.0  #: the block's mass (a numerical parameter: the paper gives none)
+
+
+@dataclass
+class StandingModel:
+    model: integrate.Model
+    body_weight_N: float  #: the force on this foot (body weight × share)
+    tendon_forces_N: dict[str, float]
+    plantar: np.ndarray  #: plantar (contact candidate) node ids
+    plantar_area_mm2: np.ndarray
+    materials: dict[str, Material]
+    partial: assembly.PartialMatrices
+
+
+def build(mesh: VolumeMesh, tendons: dict[str, dict], body_weight_N: float, up: np.ndarray,
+          params: StandingParams | None = None) -> StandingModel:
+    """The integrator's model of the mesh: K_ela, K_vis, M from the per-material partial matrices (eqs. 1–2),
+    CSM constraints on the fixed nodes, tendon forces (``tendons``: chapter 2's ``tendons.json``, forces at the
+    chapter's body weight, scaled here by ``body_weight_share``), penalty contact on the plantar nodes and the
+    ground pushed along ``up`` by the body weight."""
+    p = params or StandingParams()
+    if p.penalty not in ("paper", "area"):
+        raise ValueError(f"penalty must be 'paper' or 'area', got {p.penalty!r}")
+    mats = {n: m.scaled(viscosity=p.damping_scale) for n, m in load_materials().items()}
+    names = sorted(set(mesh.materials))
+    missing = [n for n in names if n not in mats]
+    if missing:
+        raise ValueError(f"materials {missing} of the mesh are not in data/materials.csv")
+    code = np.array([names.index(m) for m in mesh.materials])[mesh.region]
+    nodes = mesh.nodes_m
+    P = assembly.assemble_partial(nodes, mesh.tets, code, names)
+    used = {n: mats[n] for n in names}
+    M = P.M(used) if p.consistent_mass else P.lumped_mass(used)
+    fixed = mesh.node_sets["fixed"]
+    cons = constraints.fixed_nodes(fixed, p.omega)
+    forces = {}
+    tendon_loads = []
+    for name, t in tendons.items():
+        f = float(t["force_N"] or 0.0) * p.body_weight_share
+        forces[name] = f
+        tendon_loads.append(loads.TendonLoad(name, mesh.node_sets[f"tendon:{name}"], np.asarray(t["direction"]), f))
+    f_ext = loads.tendon_load_vector(len(nodes), tendon_loads)
+    plantar, area = mesh.node_sets["plantar"], mesh.plantar_area_mm2
+    E = mats["soft_tissue"].E_Pa
+    if p.penalty == "paper":
+        pc = contact.paper_penalty(plantar, p.p_coef, E)
+    else:
+        k_p = p.area_penalty_Pa_per_m or p.p_coef * E / (area.mean() * 1e-6)
+        pc = contact.area_penalty(plantar, area * 1e-6, k_p)
+    weight = body_weight_N * p.body_weight_share
+    ground = contact.Ground(force_N=weight, mass_kg=p.ground_mass_kg, normal=np.asarray(up, float))
+    model = integrate.Model(nodes, P.K_ela(used), P.K_vis(used), M, cons, f_ext, pc, ground)
+    return StandingModel(model, weight, forces, plantar, area, used, P)
+
+
+def checks(sm: StandingModel, state: integrate.State, history: integrate.History | None = None) -> dict:
+    """The physics that must hold at the end: contact force = body weight; the shank's reaction balances the
+    ground force plus the tendon pulls (along the ground normal and in full); no NaN; kinetic energy decays."""
+    m = sm.model
+    n = m.ground.normal
+    contact_N = float(state.contact_f.sum())
+    reaction = state.reaction_forces(m.constraints, len(m.nodes)).sum(axis=0)  # force on the foot from the shank
+    tendon = m.f_ext.reshape(-1, 3).sum(axis=0)
+    ground = contact_N * n
+    residual = reaction + tendon + ground  # Newton: zero in equilibrium
+    scale = sm.body_weight_N + sum(abs(f) for f in sm.tendon_forces_N.values())
+    out = {"contact_force_N": contact_N, "body_weight_N": sm.body_weight_N,
+           "force_balance_error_pct": 100 * abs(contact_N - sm.body_weight_N) / sm.body_weight_N,
+           "reaction_balance_error_pct": 100 * float(np.linalg.norm(residual)) / scale,
+           "reaction_normal_N": float(reaction @ n), "finite": bool(np.isfinite(state.u).all())}
+    if history is not None:
+        kin = history["kinetic_J"]
+        half = len(kin) // 2
+        out["kinetic_decays"] = bool(kin[-1] <= kin[half:].max() and kin[-1] < 0.5 * kin.max() + 1e-300)
+    return out
+
+
+def plantar_result(sm: StandingModel, state: integrate.State, axes_long: np.ndarray, sensor_pitch_mm: float = 5.0):
+    """Pressure figures of the end state: nodal pressure (kPa) per plantar node, the summary, region loads, arch
+    index and the sensor grid (in the deformed positions' ground coordinates, mm)."""
+    m = sm.model
+    f = state.contact_f
+    x_mm = (m.nodes[sm.plantar] + state.u.reshape(-1, 3)[sm.plantar]) * 1e3
+    axis = pressure.foot_axis(x_mm, axes_long, m.ground.normal)
+    s, v = axis.s(x_mm), axis.v(x_mm)
+    summ = pressure.contact_summary(f, sm.plantar_area_mm2)
+    regions = pressure.region_loads(s, f, sm.plantar_area_mm2)
+    on = f > 0
+    ai = pressure.arch_index(s[on], sm.plantar_area_mm2[on]) if on.any() else float("nan")
+    grid = pressure.sensor_grid(s * axis.length_mm, v, f, sensor_pitch_mm)
+    return {"p_kPa": pressure.nodal_pressure_kPa(f, sm.plantar_area_mm2), "s": s, "v_mm": v, "axis": axis,
+            "summary": summ, "regions": regions, "arch_index": ai, "grid": grid}

@@ -1,0 +1,63 @@
+"""Balanced standing on a small conforming mesh: the physics checks of issue 7 on a block 'foot'."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from flatfoot import integrate, standing, volume
+from test_volume import _grid_box
+
+
+@pytest.fixture(scope="module")
+def block_foot():
+    """A 40 mm soft-tissue cube with a 'tibia' block held at its top (the shank cut z = 20) and a 'tendon' pulling
+    two of the tibia's nodes; the sole (z = −20) meets the ground."""
+    skin = _grid_box([-20, -20, -20], [20, 20, 20], 4.0)
+    tibia = _grid_box([-8, -8, -4], [8, 8, 20], 4.0)
+    plc = volume.build_plc(skin, {"tibia": tibia}, {})
+    mesh, _ = volume.tetrahedralize(plc, volume.MeshParams(radius_edge=1.6, min_dihedral_deg=10.0))
+    low = np.flatnonzero(np.isclose(tibia.vertices[:, 2], -4.0))[:2]  # two nodes at the bone's bottom
+    volume.node_sets(mesh, plc, np.array([0, 0, 20.0]), np.array([0, 0, 1.0]), np.array([0, 0, 1.0]),
+                     {"tibia": low}, volume.NodeSetParams(plantar_max_height_mm=1.0))
+    mesh.node_sets["tendon:pull"] = mesh.node_sets.pop("tendon:tibia")
+    tendons = {"pull": {"force_N": 6.0, "direction": [0.0, 0.6, 0.8]}}
+    return mesh, tendons
+
+
+@pytest.mark.parametrize("penalty", ["paper", "area"])
+def test_static_standing_balances_body_weight_and_the_shank_reaction(block_foot, penalty):
+    mesh, tendons = block_foot
+    sm = standing.build(mesh, tendons, 40.0, np.array([0, 0, 1.0]), standing.StandingParams(penalty=penalty))
+    assert len(sm.plantar) == 11 * 11 and np.isclose(sm.plantar_area_mm2.sum(), 1600.0)
+    st = integrate.static_equilibrium(sm.model)
+    c = standing.checks(sm, st)
+    assert c["force_balance_error_pct"] < 1e-6 and c["reaction_balance_error_pct"] < 1e-6
+    assert c["reaction_normal_N"] == pytest.approx(-(40.0 + 6.0 * 0.8), rel=1e-9)  # the shank holds both
+    res = standing.plantar_result(sm, st, np.array([1.0, 0, 0]))
+    assert res["summary"]["contact_force_N"] == pytest.approx(40.0, rel=1e-9)
+    assert res["summary"]["mean_pressure_kPa"] == pytest.approx(40.0 / (res["summary"]["contact_area_cm2"] * 1e-4)
+                                                                / 1e3, rel=1e-12)
+    assert np.isclose(res["grid"].force_N.sum(), 40.0)
+    # the stiff bone above the middle of the sole: pressure peaks under it, not at the free edges
+    centre = np.linalg.norm(mesh.nodes_mm[sm.plantar][:, :2], axis=1) < 8
+    assert res["p_kPa"][centre].mean() > res["p_kPa"][~centre].mean()
+
+
+def test_half_body_weight_halves_the_contact_force(block_foot):
+    mesh, tendons = block_foot
+    sm = standing.build(mesh, tendons, 40.0, np.array([0, 0, 1.0]), standing.StandingParams(body_weight_share=0.5))
+    st = integrate.static_equilibrium(sm.model)
+    assert st.contact_f.sum() == pytest.approx(20.0, rel=1e-9) and sm.tendon_forces_N["pull"] == 3.0
+
+
+def test_a_dynamic_run_settles_to_the_static_state_with_decaying_kinetic_energy(block_foot):
+    mesh, tendons = block_foot
+    p = standing.StandingParams(dt_s=2e-3, t_end_s=0.2)
+    sm = standing.build(mesh, tendons, 40.0, np.array([0, 0, 1.0]), p)
+    final, hist, _ = integrate.simulate(sm.model, p.dt_s, p.t_end_s, progress=False)
+    static = integrate.static_equilibrium(sm.model)
+    c = standing.checks(sm, final, hist)
+    assert c["finite"] and c["kinetic_decays"]
+    assert c["force_balance_error_pct"] < 0.5 and c["reaction_balance_error_pct"] < 0.5
+    assert np.abs(final.u - static.u).max() < 0.01 * np.abs(static.u).max()
