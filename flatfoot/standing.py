@@ -122,3 +122,20 @@ def plantar_result(sm: StandingModel, state: integrate.State, axes_long: np.ndar
     grid = pressure.sensor_grid(s * axis.length_mm, v, f, sensor_pitch_mm)
     return {"p_kPa": pressure.nodal_pressure_kPa(f, sm.plantar_area_mm2), "s": s, "v_mm": v, "axis": axis,
             "summary": summ, "regions": regions, "arch_index": ai, "grid": grid}
+
+
+def element_stress(sm: StandingModel, mesh: VolumeMesh, u: np.ndarray) -> dict[str, np.ndarray]:
+    """Per tet: the linear-elastic stress σ = λ tr(ε) I + 2μ ε of the displacement ``u`` (Pa), as von Mises and
+    minimum principal stress (compression negative), and the volumetric strain."""
+    G, _ = assembly.tet_geometry(sm.model.nodes, mesh.tets)
+    U = u.reshape(-1, 3)[mesh.tets]  # (ne, 4, 3)
+    grad = np.einsum("eai,eaj->eij", U, G)  # ∂u_i/∂x_j
+    eps = 0.5 * (grad + grad.transpose(0, 2, 1))
+    mats = mesh.material_of_tet()
+    lam = np.array([sm.materials[m].lam for m in mats])
+    mu = np.array([sm.materials[m].mu for m in mats])
+    tr = np.trace(eps, axis1=1, axis2=2)
+    sigma = lam[:, None, None] * tr[:, None, None] * np.eye(3) + 2 * mu[:, None, None] * eps
+    dev = sigma - np.trace(sigma, axis1=1, axis2=2)[:, None, None] * np.eye(3) / 3
+    return {"von_mises_Pa": np.sqrt(1.5 * np.einsum("eij,eij->e", dev, dev)),
+            "min_principal_Pa": np.linalg.eigvalsh(sigma)[:, 0], "volumetric_strain": tr}

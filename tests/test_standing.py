@@ -61,3 +61,19 @@ def test_a_dynamic_run_settles_to_the_static_state_with_decaying_kinetic_energy(
     assert c["finite"] and c["kinetic_decays"]
     assert c["force_balance_error_pct"] < 0.5 and c["reaction_balance_error_pct"] < 0.5
     assert np.abs(final.u - static.u).max() < 0.01 * np.abs(static.u).max()
+
+
+def test_element_stress_of_a_uniform_stretch_is_hookes_law(block_foot):
+    mesh, tendons = block_foot
+    sm = standing.build(mesh, tendons, 40.0, np.array([0, 0, 1.0]))
+    e = 1e-3
+    u = np.zeros_like(sm.model.nodes)
+    u[:, 2] = e * sm.model.nodes[:, 2]  # ε_zz = e everywhere
+    out = standing.element_stress(sm, mesh, u.ravel())
+    for name in ("soft_tissue", "bone"):
+        m = sm.materials[name]
+        sel = mesh.material_of_tet() == name
+        s_zz, s_xx = (m.lam + 2 * m.mu) * e, m.lam * e
+        assert np.allclose(out["von_mises_Pa"][sel], abs(s_zz - s_xx), rtol=1e-9)
+        assert np.allclose(out["volumetric_strain"][sel], e)
+        assert np.allclose(out["min_principal_Pa"][sel], s_xx, rtol=1e-9)
