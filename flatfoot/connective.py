@@ -52,9 +52,11 @@ class ConnectiveParams:
     min_facing_cos: float = 0.3  #: patch faces face the side direction at least this much (normal · n)
     min_patch_separation_mm: float = 8.0  #: a strap's two attachment vertices lie this far apart across n
     band_attempts: int = 8  #: where no strap is clean: round-band placements tried per band radius
-    tendon: routing.RouteParams = field(default_factory=routing.RouteParams)
+    cap_margin_mm: float = 2.0  #: no attachment on bone faces this close to the shank cut (the caps are the skin's)
+    tendon: routing.RouteParams = field(default_factory=lambda: routing.RouteParams(max_ring_spacing_mm=12.0))
     band: routing.RouteParams = field(default_factory=lambda: routing.RouteParams(
-        voxel_mm=0.75, box_margin_mm=8.0, ring_spacing_mm=3.0, smoothing_passes=4))  #: routing of round bands
+        voxel_mm=0.75, box_margin_mm=8.0, ring_spacing_mm=3.0, max_ring_spacing_mm=9.0,
+        smoothing_passes=4))  #: routing of round bands
 
 
 @dataclass
@@ -550,11 +552,13 @@ def _tendon(row, waypoints: pd.DataFrame, placer: _Placer, cut_point: np.ndarray
         marks.append(tip + float(w.offset_mm) * scale * anatomy.direction(axes, w.offset_direction))
     mesh_b = placer.bones[bone]
 
-    def attempt(i, margin_factor):
+    def attempt(i, margin_factor, dense):
         def make():
             patch = placer.patch(bone, int(cand[i]), cand, 2 * r / scale)
             start = patch.centre(mesh_b) + lifts[int(np.argmax(room[i]))] * n
             rp = dataclasses.replace(p.tendon, margin_mm=p.tendon.margin_mm * margin_factor)
+            if dense:  # rings every ring_spacing_mm all along, where sparse rings on straight runs cut a corner
+                rp = dataclasses.replace(rp, max_ring_spacing_mm=rp.ring_spacing_mm)
             try:
                 path = routing.route(start, marks, cut_point, cut_normal, r, placer.obstacles, placer.skin, rp, scale,
                                      np.vstack([axes.long, axes.medial, axes.up]))
@@ -569,7 +573,41 @@ def _tendon(row, waypoints: pd.DataFrame, placer: _Placer, cut_point: np.ndarray
                              direction / np.linalg.norm(direction), end)
         return make
 
-    return placer.first_clean(name, [attempt(i, f) for f in (1.0, 2.0) for i in order])
+    return placer.first_clean(name, [attempt(i, f, dense) for dense in (False, True) for f in (1.0, 2.0)
+                                     for i in order])
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / np.linalg.norm(v)
+
+
+def _transport(e: np.ndarray, t_from: np.ndarray, t_to: np.ndarray) -> np.ndarray:
+    """The frame vector ``e`` (⟂ ``t_from``) carried to the next tangent ``t_to`` by the rotation that takes one
+    tangent to the other (a rotation-minimising frame). Projecting ``e`` instead fails at sharp turns: when ``e``
+    points along the new tangent it has nothing left (a tendon leaving its patch at 90° got twisted rings)."""
+    axis = np.cross(t_from, t_to)
+    s, c = np.linalg.norm(axis), float(t_from @ t_to)
+    if s > 1e-12:
+        k = axis / s
+        e = e * c + np.cross(k, e) * s + k * (k @ e) * (1 - c)  # Rodrigues' rotation by the angle between them
+    e = e - (e @ t_to) * t_to
+    return e / np.linalg.norm(e)
+
+
+def _clear_of_end_rings(path: np.ndarray, r: float, both: bool, reach: float = 2.5) -> np.ndarray:
+    """``path`` without the points within ``reach`` × r of its first point (and of its last, with ``both``).
+
+    The end rings face the patch normals, not the path: a ring closer to them than about 2 r would cut through
+    them where the path turns away from the normal (seen: flexor hallucis longus leaving the hallux at 95°)."""
+    d0 = np.linalg.norm(path - path[0], axis=1)
+    first = int(np.argmax(d0 >= reach * r)) if (d0 >= reach * r).any() else len(path) - 1
+    keep = np.r_[0, np.arange(max(first, 1), len(path))]
+    if both:
+        dl = np.linalg.norm(path[keep] - path[-1], axis=1)
+        far = np.flatnonzero(dl >= reach * r)
+        last = int(far[-1]) if len(far) else len(keep) - 2
+        keep = np.r_[keep[: max(last, 0) + 1], len(path) - 1]
+    return path[np.unique(keep)]
 
 
 def tube(mesh_b: trimesh.Trimesh, patch: Patch, path: np.ndarray, r: float, n: np.ndarray, k: int,
@@ -581,20 +619,24 @@ def tube(mesh_b: trimesh.Trimesh, patch: Patch, path: np.ndarray, r: float, n: n
     ids, fpatch = _patch_mesh_vertices(mesh_b, patch)
     xp = mesh_b.vertices[ids]
     loop = np.searchsorted(ids, patch.loop)
+    path = _clear_of_end_rings(path, r, both=end is not None)
     tangents = np.gradient(path, axis=0)
-    tangents[0] = n  # the tube leaves the patch along the side normal
-    if end is not None:
-        tangents[-1] = -end[2]
     tangents /= np.linalg.norm(tangents, axis=1)[:, None]
+    # the first ring halves the turn from the patch normal to the path (a ring facing the normal would be cut by
+    # the tube's first segment where the path turns away at 90°); likewise the last ring of a round band
+    tangents[0] = _unit(n / np.linalg.norm(n) + _unit(path[1] - path[0]))
+    if end is not None:
+        tangents[-1] = _unit(-end[2] / np.linalg.norm(end[2]) + _unit(path[-1] - path[-2]))
     # rotation-minimising frame along the path (parallel transport of the first normal)
     e1 = xp[loop[0]] - path[0]  # from the patch, so the rings do not depend on the scene's orientation
     e1 -= (e1 @ tangents[0]) * tangents[0]
     e1 /= np.linalg.norm(e1)
     ang = 2 * np.pi * np.arange(k) / k
     rings = []
+    prev = tangents[0]
     for tvec in tangents:
-        e1 = e1 - (e1 @ tvec) * tvec
-        e1 /= np.linalg.norm(e1)
+        e1 = _transport(e1, prev, tvec)
+        prev = tvec
         e2 = np.cross(tvec, e1)
         rings.append(np.cos(ang)[:, None] * e1 + np.sin(ang)[:, None] * e2)
     ring_pts = [path[i] + r * rings[i] for i in range(len(path))]
@@ -721,6 +763,10 @@ def build(bones: dict[str, trimesh.Trimesh], skin: trimesh.Trimesh, cut_point: n
     fas = fas if "fascia" in kinds else fas.iloc[:0]
     obstacles = Obstacles(bones)
     placer = _Placer(bones, skin, axes, obstacles, p, scale, overrides)
+    cut_normal = np.asarray(cut_normal, float) / np.linalg.norm(cut_normal)
+    for name, mesh in bones.items():  # faces at the shank cut take no attachment: a structure there would touch
+        height = (mesh.vertices[mesh.faces] - cut_point) @ cut_normal  # the cap, which is part of the skin's cap
+        placer.used[name] |= height.max(axis=1) > -p.cap_margin_mm * scale
     out: dict[str, Structure] = {}
 
     failed: dict[str, str] = {}
@@ -751,7 +797,6 @@ def build(bones: dict[str, trimesh.Trimesh], skin: trimesh.Trimesh, cut_point: n
     for row in order:
         add(row.ligament, _ligament, row, placer)
     _log(f"{len(ligs) - len(failed)} of {len(ligs)} ligaments as plugs and straps", t0, verbose)
-    cut_normal = np.asarray(cut_normal, float) / np.linalg.norm(cut_normal)
     for row in tens.itertuples():
         add(row.tendon, _tendon, row, ways[ways.tendon == row.tendon], placer, np.asarray(cut_point, float),
             cut_normal)
@@ -817,3 +862,27 @@ def save(ct: ConnectiveTissue, folder, forces_N: dict[str, float] | None = None)
                for n, s in ct.structures.items() if s.kind == "tendon"}
     atomic.write_text(folder / "tendons.json", json.dumps(tendons, indent=1) + "\n")
     return paths_
+
+
+def load_saved(folder) -> tuple[dict[str, tuple[str, trimesh.Trimesh]], dict[str, dict]]:
+    """Chapter 2's outputs read back from ``folder``: ``{name: (material, closed surface)}`` for every structure
+    placed (the material is its kind: ligament, tendon or fascia) and the tendon loading data of ``tendons.json``
+    (``end_vertices``, ``direction``, ``force_N``)."""
+    import json  # noqa: PLC0415
+    from pathlib import Path  # noqa: PLC0415
+
+    from . import surface_io  # noqa: PLC0415
+
+    folder = Path(folder)
+    table_file, tendon_file = folder / "structures.csv", folder / "tendons.json"
+    if not table_file.exists() or not tendon_file.exists():
+        raise ConnectiveError(f"{folder}: no structures (structures.csv, tendons.json); run chapter 2 "
+                              "(02_connective_tissue) for this patient first")
+    rows = pd.read_csv(table_file)
+    structures = {}
+    for name, kind in zip(rows.structure, rows.kind):
+        path = folder / "structures" / f"{name}.ply"
+        if not path.exists():
+            raise ConnectiveError(f"{path}: listed in {table_file.name} but missing")
+        structures[name] = (kind, surface_io.read_surface(path))
+    return structures, json.loads(tendon_file.read_text())

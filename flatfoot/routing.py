@@ -31,7 +31,9 @@ class RouteParams:
     margin_mm: float = 0.6  #: free tissue between a tendon and bones / other structures
     skin_margin_mm: float = 1.0  #: free tissue between a tendon and the skin
     box_margin_mm: float = 20.0  #: the grid reaches this far beyond the insertion and landmarks
-    ring_spacing_mm: float = 4.0  #: distance between the rings of the tendon's tube
+    ring_spacing_mm: float = 4.0  #: distance between the rings of the tendon's tube where its route bends
+    max_ring_spacing_mm: float = 4.0  #: where it runs straight, rings may lie this far apart
+    chord_tolerance_mm: float = 0.2  #: a straight piece between two rings stays this close to the route
     ring_vertices: int = 6
     end_gap_mm: float = 1.0  #: the tube ends this far below the shank cut plane
     smoothing_passes: int = 8
@@ -135,6 +137,33 @@ def _resample(path: np.ndarray, step: float) -> np.ndarray:
     return np.column_stack([np.interp(t, s, path[:, k]) for k in range(3)])
 
 
+def _rings(path: np.ndarray, params: RouteParams, scale: float) -> np.ndarray:
+    """Ring centres along ``path``: every ``ring_spacing_mm`` where it bends, up to ``max_ring_spacing_mm`` apart
+    where the chord between two rings stays within ``chord_tolerance_mm`` of the route (fewer surface nodes)."""
+    fine = _resample(path, params.ring_spacing_mm * scale)
+    longest, tol = params.max_ring_spacing_mm * scale, params.chord_tolerance_mm * scale
+    if longest <= params.ring_spacing_mm * scale or len(fine) < 3:
+        return fine
+    s = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))]
+    t = np.linspace(0.0, s[-1], len(fine))  # arc length of each ring of ``fine``
+    keep, i = [0], 0
+    while i < len(fine) - 1:
+        j = i + 1
+        while j + 1 < len(fine):
+            a, b = fine[i], fine[j + 1]
+            if np.linalg.norm(b - a) > longest:
+                break
+            inner = path[(s > t[i]) & (s < t[j + 1])]  # the route between the two candidate rings
+            u = (b - a) / np.linalg.norm(b - a)
+            off = inner - a
+            if len(inner) and np.linalg.norm(off - (off @ u)[:, None] * u, axis=1).max() > tol:
+                break
+            j += 1
+        keep.append(j)
+        i = j
+    return fine[keep]
+
+
 def _free_grid(anchors: np.ndarray, radius: float, obstacles, skin, params: RouteParams, scale: float,
                R: np.ndarray, allowed=None):
     """Grid points (world coordinates, axes ``R``) of a box around ``anchors`` and which of them are free for a
@@ -186,8 +215,8 @@ def _leg(g, src: int, dst_choices: np.ndarray, P_ids: np.ndarray, to: str, radiu
 
 def route_between(start: np.ndarray, end: np.ndarray, radius: float, obstacles, skin, params: RouteParams,
                   scale: float = 1.0, basis: np.ndarray | None = None) -> np.ndarray:
-    """Centre line from ``start`` to ``end`` (both included) through the free soft tissue, points at most
-    ``ring_spacing_mm`` apart (at least three points): a ligament or fascia band run as a tube."""
+    """Centre line from ``start`` to ``end`` (both included) through the free soft tissue, points as in
+    :func:`_rings` (at least three points): a ligament or fascia band run as a tube."""
     R = np.eye(3) if basis is None else np.asarray(basis, float)
     # a long band gets a coarser grid (about 60 voxels from end to end), never coarser than a tendon's
     h = np.clip(np.linalg.norm(end - start) / 60, params.voxel_mm * scale, RouteParams.voxel_mm * scale)
@@ -201,13 +230,15 @@ def route_between(start: np.ndarray, end: np.ndarray, radius: float, obstacles, 
     path = _without_loops(np.vstack([start, leg, end]), 1.01 * np.sqrt(3) * h)
     path = _smooth(path, params.smoothing_passes)
     length = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
-    return _resample(path, min(params.ring_spacing_mm * scale, length / 2))
+    if length < 2 * params.ring_spacing_mm * scale:
+        return _resample(path, length / 2)
+    return _rings(path, params, scale)
 
 
 def route(start: np.ndarray, landmarks: list[np.ndarray], cut_point: np.ndarray, cut_normal: np.ndarray,
           radius: float, obstacles, skin, params: RouteParams, scale: float = 1.0,
           basis: np.ndarray | None = None) -> np.ndarray:
-    """Centre line (points ``ring_spacing_mm`` apart) from ``start`` via the landmarks to just under the cut.
+    """Centre line (points as in :func:`_rings`) from ``start`` via the landmarks to just under the cut.
 
     ``basis`` (rows: three orthonormal directions, e.g. the foot frame's long, medial and up axes) orients the grid,
     so that the path does not depend on how the scan is oriented; without it the grid follows x, y, z."""
@@ -237,7 +268,7 @@ def route(start: np.ndarray, landmarks: list[np.ndarray], cut_point: np.ndarray,
     rise = -end_depth - (end - cut_point) @ cut_normal
     tail = end + np.linspace(0.0, rise, max(int(np.ceil(rise / h)), 1) + 1)[1:, None] * cut_normal
     path = _smooth(np.vstack([path, tail]), params.smoothing_passes)
-    out = _resample(path, params.ring_spacing_mm * scale)
+    out = _rings(path, params, scale)
     # the last ring lies in a plane parallel to the cut: end with a straight piece along the cut normal
     while len(out) > 2 and -end_depth - (out[-2] - cut_point) @ cut_normal < 0.5 * h:
         out = np.delete(out, -2, axis=0)

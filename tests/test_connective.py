@@ -9,6 +9,8 @@ import trimesh
 
 from flatfoot import anatomy, attachments, connective, frame, lofts, routing
 
+from conftest import in_background
+
 
 def _rotation(deg: float, axis) -> np.ndarray:
     return trimesh.transformations.rotation_matrix(np.radians(deg), axis)
@@ -230,6 +232,28 @@ def test_a_route_goes_around_an_obstacle_and_ends_under_the_cut():
     assert np.allclose(np.linalg.norm(np.diff(path, axis=0), axis=1).max(), rp.ring_spacing_mm, atol=1.5)
 
 
+def test_rings_are_sparse_where_the_route_runs_straight_and_dense_where_it_bends():
+    straight = np.c_[np.linspace(0, 50, 101), np.zeros(101), np.zeros(101)]
+    th = np.linspace(0, np.pi / 2, 60)[1:]
+    arc = np.c_[50 + 10 * np.sin(th), 10 - 10 * np.cos(th), np.zeros(len(th))]  # a quarter circle, radius 10 mm
+    up = np.c_[np.full(100, 60.0), np.linspace(10.5, 60, 100), np.zeros(100)]
+    path = np.vstack([straight, arc, up])
+    rp = routing.RouteParams(ring_spacing_mm=4.0, max_ring_spacing_mm=12.0, chord_tolerance_mm=0.2)
+    rings = routing._rings(path, rp, 1.0)
+    step = np.linalg.norm(np.diff(rings, axis=0), axis=1)
+    assert np.allclose(rings[[0, -1]], path[[0, -1]])
+    assert step.max() <= 12.0 + 1e-9 and np.isclose(step[:4], 12.0, atol=0.1).all()  # the straight run: 12 mm
+    on_arc = (rings[:, 0] > 50.5) & (rings[:, 1] < 9.5)
+    assert on_arc.sum() >= 2  # the bend keeps its 4 mm rings
+    # every piece between two rings stays within the tolerance of the route
+    at = [int(np.argmin(np.linalg.norm(path - r, axis=1))) for r in rings]  # rings lie on the route
+    for (a, b), (i, j) in zip(zip(rings[:-1], rings[1:]), zip(at[:-1], at[1:])):
+        u = (b - a) / np.linalg.norm(b - a)
+        seg = path[i:j + 1] - a
+        assert np.linalg.norm(seg - np.outer(seg @ u, u), axis=1).max() <= 0.2 + 0.05  # + the route's own sampling
+    assert len(rings) < len(routing._resample(path, 4.0)) / 2
+
+
 # ---------------------------------------------------------------- the phantom, and a moved, scaled copy
 
 
@@ -241,10 +265,32 @@ def phantom_surfaces(phantom):
     return prepared.bones, prepared.skin, prepared.cut.plane_point, prepared.cut.plane_normal
 
 
+MOVED = (37.0, [1, 2, 3], 0.9, [120.0, -40.0, 15.0])  #: rotation (deg, axis), scale, shift (mm) of the moved copy
+
+
+def _moved(bones, skin, point, normal):
+    """The phantom rotated, scaled by 0.9 and shifted: its surfaces and the transform."""
+    T = _rotation(MOVED[0], MOVED[1])
+    T[:3, :3] *= MOVED[2]
+    T[:3, 3] = MOVED[3]
+    return ({n: m.copy().apply_transform(T) for n, m in bones.items()}, skin.copy().apply_transform(T),
+            trimesh.transform_points([point], T)[0], T[:3, :3] @ normal / MOVED[2], T)
+
+
+def _build_moved(bones, skin, point, normal):
+    moved, moved_skin, p, n, _ = _moved(bones, skin, point, normal)
+    return connective.build(moved, moved_skin, p, n, 608.0, strict=False, verbose=False, kinds=("ligament", "fascia"))
+
+
 @pytest.fixture(scope="module")
 def phantom_tissue(phantom_surfaces):
+    """The phantom's structures, and (in a second process, at the same time) the moved copy's ligaments and
+    fascia for the invariance test."""
     bones, skin, point, normal = phantom_surfaces
-    return connective.build(bones, skin, point, normal, 608.0, strict=False, verbose=False)
+    pending = in_background(_build_moved, bones, skin, point, normal)
+    ct = connective.build(bones, skin, point, normal, 608.0, strict=False, verbose=False)
+    ct.moved_copy = pending
+    return ct
 
 
 def test_phantom_structures_are_clean_and_attached_to_exactly_their_bones(phantom_surfaces, phantom_tissue):
@@ -296,18 +342,13 @@ def _first_pairs(bones, skin):
 
 def test_rules_give_the_same_structures_on_a_moved_and_scaled_copy(phantom_surfaces, phantom_tissue):
     bones, skin, point, normal = phantom_surfaces
-    T = _rotation(37.0, [1, 2, 3])
-    T[:3, :3] *= 0.9
-    T[:3, 3] = [120.0, -40.0, 15.0]
-    moved = {n: m.copy().apply_transform(T) for n, m in bones.items()}
-    moved_skin = skin.copy().apply_transform(T)
+    moved, moved_skin, *_ = _moved(bones, skin, point, normal)
     # the rules: the same attachment nodes for every ligament, whatever the position, orientation and scale
     first, first_moved = _first_pairs(bones, skin), _first_pairs(moved, moved_skin)
     assert len(first) >= 55 and first == first_moved
     # the structures: wherever the same patches were kept, the same structure 0.9 times as long (ligaments and
     # fascia; the tendons' routing is tested on boxes above and would double this test's time)
-    ct2 = connective.build(moved, moved_skin, trimesh.transform_points([point], T)[0], T[:3, :3] @ normal / 0.9,
-                           608.0, strict=False, verbose=False, kinds=("ligament", "fascia"))
+    ct2 = phantom_tissue.moved_copy.result()  # built by _build_moved beside the phantom's own build
     ct1 = phantom_tissue
     assert np.isclose(ct2.scale, 0.9 * ct1.scale, rtol=1e-9)
     same = [n for n in set(ct1.structures) & set(ct2.structures)  # tendons are not in ct2
