@@ -38,6 +38,9 @@ class MeshParams:
     radius_edge: float = 1.6  #: bound on a tet's circumradius / shortest edge (TetGen ``q``)
     min_dihedral_deg: float = 10.0  #: TetGen's dihedral-angle bound (the ``/`` part of ``q``)
     max_dihedral_deg: float = 150.0  #: TetGen's optimisation target for the largest dihedral angle (``o/``)
+    #: TetGen's coplanarity tolerance (``T``). Its default, 1e-8, took nearly coplanar faces at the shank cut for
+    #: crossing ones ("self-intersections") on the default foot, and any one tendon less made it pass; 1e-10 meshes
+    coplanar_tolerance: float = 1e-10
     soft_tissue_max_volume_mm3: float = 0.0  #: largest soft-tissue tet (0: no bound)
     bone_max_volume_mm3: float = 0.0  #: largest bone tet (0: no bound)
 
@@ -206,7 +209,7 @@ def _run_tetgen(script: str, arrays: dict, timeout_s: float, memory_GiB: float) 
 
 def tetrahedralize(plc: PLC, params: MeshParams | None = None, timeout_s: float = 900.0,
                    memory_GiB: float = 8.0) -> tuple[VolumeMesh, dict]:
-    """Mesh the PLC with TetGen (``pq…/…o/…AYQ``, ``a`` with per-region volume bounds) in a subprocess. Returns the
+    """Mesh the PLC with TetGen (``pq…/…o/…AYQT…``, ``a`` with per-region volume bounds) in a subprocess. Returns the
     mesh and timing figures; a TetGen failure or crash is raised as :class:`VolumeMeshError`."""
     import shutil  # noqa: PLC0415
 
@@ -214,7 +217,8 @@ def tetrahedralize(plc: PLC, params: MeshParams | None = None, timeout_s: float 
     t0 = time.perf_counter()
     vmax = [p.soft_tissue_max_volume_mm3 if m == SOFT_TISSUE else p.bone_max_volume_mm3 if m == "bone" else 0.0
             for m in plc.materials]
-    switches = f"pq{p.radius_edge}/{p.min_dihedral_deg}o/{p.max_dihedral_deg}AYQ" + ("a" if max(vmax) > 0 else "")
+    switches = (f"pq{p.radius_edge}/{p.min_dihedral_deg}o/{p.max_dihedral_deg}AY" + ("a" if max(vmax) > 0 else "")
+                + f"QT{p.coplanar_tolerance:g}")
     arrays = {"points": plc.points_mm, "faces": plc.faces, "seeds": plc.seeds_mm,
               "max_volume": np.where(np.array(vmax) > 0, vmax, -1.0), "switches": np.array(switches)}
     result, log, tmp = _run_tetgen(_TETGEN, arrays, timeout_s, memory_GiB)

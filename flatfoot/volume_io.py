@@ -58,6 +58,19 @@ def _tendon_sets(mesh: VolumeMesh) -> list[str]:
     return [k for k in mesh.node_sets if k.startswith("tendon:")]
 
 
+def save_fields(mesh: VolumeMesh, path, point_data: dict[str, np.ndarray] | None = None,
+                cell_data: dict[str, np.ndarray] | None = None) -> Path:
+    """One VTU of the mesh with extra node fields (n,) or (n, 3) and tet fields (m,), e.g. a solution for
+    ParaView, besides the region, material and node-set data of :func:`save`."""
+    m = _meshio(mesh, list(load_materials()))
+    m.point_data.update({k: np.asarray(v) for k, v in (point_data or {}).items()})
+    m.cell_data.update({k: [np.asarray(v)] for k, v in (cell_data or {}).items()})
+    path = Path(path)
+    with atomic.atomic_path(path) as tmp:
+        m.write(tmp, file_format="vtu")
+    return path
+
+
 def _meshio(mesh: VolumeMesh, material_names: list[str]):
     import meshio  # noqa: PLC0415
 

@@ -184,6 +184,12 @@ def test_the_mesh_files_read_back_with_regions_materials_and_node_sets(tmp_path)
         assert np.array_equal(m.cell_data["region"][0].ravel(), mesh.region + 1)
         assert np.array_equal(m.cell_data["material"][0].ravel(), expect_material)
         assert m.point_data["fixed"].sum() == 9
+    field = volume_io.save_fields(mesh, tmp_path / "state.vtu", {"displacement_mm": mesh.nodes_mm * 0.01},
+                                  {"von_mises_kPa": np.arange(len(mesh.tets), dtype=float)})
+    m = meshio.read(field)
+    assert np.allclose(m.point_data["displacement_mm"], mesh.nodes_mm * 0.01)
+    assert np.array_equal(m.cell_data["von_mises_kPa"][0], np.arange(len(mesh.tets)))
+    assert np.array_equal(m.cell_data["region"][0].ravel(), mesh.region + 1)
     grid = pv.read(paths["vtu"])
     assert grid.n_cells == len(mesh.tets) and set(np.unique(grid.cell_data["material"])) == {
         names.index("soft_tissue") + 1, names.index("bone") + 1}
