@@ -45,3 +45,15 @@ def patient_copy(phantom_dir, tmp_path):
     dest = tmp_path / "patient"
     shutil.copytree(phantom_dir, dest)
     return dest
+
+
+def in_background(fn, *args):
+    """Run ``fn(*args)`` in a fresh process (spawned: no forked VTK or BLAS state) while the test goes on in this
+    one; returns a future. The test machines have two cores and most of this project's steps use one."""
+    import multiprocessing  # noqa: PLC0415
+    from concurrent.futures import ProcessPoolExecutor  # noqa: PLC0415
+
+    pool = ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"))
+    future = pool.submit(fn, *args)
+    pool.shutdown(wait=False)
+    return future

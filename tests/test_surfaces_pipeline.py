@@ -15,6 +15,8 @@ from flatfoot import surface_io, surfaces
 from flatfoot.patient import PatientError, UnitWarning, load_patient
 from flatfoot.repair import SurfaceError
 
+from conftest import in_background
+
 CI = surfaces.SurfaceParams(surface_node_budget=3000)
 
 
@@ -110,6 +112,10 @@ GEOMETRIC = ["all surfaces closed and manifold", "smallest gap between bones (mm
              "surface nodes vs budget (%)"]
 
 
+def _prepare(folder: str):
+    return surfaces.prepare_surfaces(load_patient(folder), CI, verbose=False)
+
+
 @pytest.mark.slow
 def test_default_foot_moved_and_in_metres_matches_the_default_foot(default_patient, tmp_path):
     """The default foot and a rotated, translated copy given in metres: both meshable, same surfaces.
@@ -118,9 +124,10 @@ def test_default_foot_moved_and_in_metres_matches_the_default_foot(default_patie
     depends on its orientation by about the grid spacing times its contact area: measured 8.7 % vs
     10.8 % for the lateral cuneiform (4 cm³). Volumes are compared with that tolerance.
     """
+    moved_folder = write_copy(default_patient, tmp_path / "moved_m", rigid(), unit="m", per_mm=1e-3)
+    pending = in_background(_prepare, str(moved_folder))  # the two runs side by side, one per core
     base = surfaces.prepare_surfaces(default_patient, CI, verbose=False)
-    moved = load_patient(write_copy(default_patient, tmp_path / "moved_m", rigid(), unit="m", per_mm=1e-3))
-    r = surfaces.prepare_surfaces(moved, CI, verbose=False)
+    r = pending.result()
     for result in (base, r):
         checks = surfaces.acceptance(result, CI).loc[GEOMETRIC]
         assert checks["met"].all(), checks.to_string()
