@@ -6,3 +6,4 @@ chapters:
   - file: executed/02_connective_tissue
   - file: executed/03_volume_mesh
   - file: executed/04_fe_formulation
+  - file: executed/05_balanced_standing

@@ -7,6 +7,7 @@ cantilever_levels: [1, 2, 4]
 min_gap_mm: 1.0
 min_skin_clearance_mm: 1.0
 surface_node_budget: 3000
+skin_node_weight: 0.2
 keep_phalanges_separate: false
 volume_radius_edge: 2.0
 volume_min_dihedral_deg: 10.0
@@ -14,3 +15,6 @@ volume_soft_tissue_max_volume_mm3: 0.0
 volume_bone_max_volume_mm3: 0.0
 plantar_max_height_mm: 25.0
 fine_max_volume_mm3: 20.0
+dt_s: 0.001
+t_end_s: 0.1
+step_check: false

@@ -8,13 +8,18 @@ cantilever_levels: [1, 2, 4, 8]
 # 01_surface_meshes: joint space, soft tissue under the skin, and the surface-node budget for the paper's mesh size
 min_gap_mm: 1.0
 min_skin_clearance_mm: 1.0
-surface_node_budget: 9000
+surface_node_budget: 5500   # with TetGen's q 3 below: within 15 % of the paper's 13,830 nodes and 66,051 tets
+skin_node_weight: 0.2       # skin node density relative to the bones' (smooth: fewer nodes)
 keep_phalanges_separate: false
 # 03_volume_mesh: TetGen bounds (radius-edge, dihedral), largest tets per material (0: none), contact candidates,
 # and the largest tet of the finer level shown for convergence studies (about 10x the paper's size)
-volume_radius_edge: 1.6
-volume_min_dihedral_deg: 10.0
+volume_radius_edge: 3.0
+volume_min_dihedral_deg: 0.0   # no dihedral bound: with Y the thin tets lie on input faces, which TetGen may not split
 volume_soft_tissue_max_volume_mm3: 0.0
 volume_bone_max_volume_mm3: 0.0
 plantar_max_height_mm: 25.0
-fine_max_volume_mm3: 1.2
+fine_max_volume_mm3: 0.9
+# 05_balanced_standing: implicit step and end time (the paper: 0.1 s), and a check run at a ten times smaller step
+dt_s: 0.001
+t_end_s: 0.1
+step_check: true

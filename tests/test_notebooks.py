@@ -28,6 +28,9 @@ SUMMARY_KEYS = {
                              "ligament_length_max_mm", "n_intersections", "tendon_force_total_N"},
     "03_volume_mesh": {"n_nodes", "n_tets", "n_regions", "n_fixed_nodes", "n_plantar_nodes", "min_dihedral_deg",
                        "max_radius_edge", "max_region_volume_error_pct", "n_duplicate_nodes", "meshing_time_s"},
+    "05_balanced_standing": {"peak_pressure_kPa", "mean_pressure_kPa", "contact_area_cm2", "contact_force_N",
+                             "body_weight_N", "force_balance_error_pct", "rearfoot_share_pct", "midfoot_share_pct",
+                             "forefoot_share_pct", "arch_index", "sensor_peak_pressure_kPa", "settled", "run_time_s"},
     "04_fe_formulation": {"K_vs_skfem_rel_diff", "patch_test_max_error", "bar_rel_error", "csm_decay_max_deviation",
                           "block_force_balance_error_pct", "assembly_s", "factorisation_s", "solve_step_s", "solver"},
 }
@@ -67,6 +70,9 @@ def test_notebooks_run_on_ci_profile(patient, patient_id):
     assert vm["n_inverted_tets"] == 0 and vm["n_duplicate_nodes"] == 0 and vm["max_region_components"] == 1
     assert vm["max_region_volume_error_pct"] <= 1.0 and vm["n_ligaments_not_on_their_bones"] == 0
     assert vm["n_fixed_nodes"] > 0 and vm["n_plantar_nodes"] > 0 and vm["meshing_time_s"] < 60
+    st = summary(patient_id, "05_balanced_standing")  # issue 7's physics checks, on the ci profile
+    assert st["force_balance_error_pct"] <= 0.5 and st["reaction_balance_error_pct"] <= 0.5
+    assert st["kinetic_decays"] is True and st["contact_force_N"] == pytest.approx(st["body_weight_N"], rel=5e-3)
     s = summary(patient_id, "00_patient")
     assert s["n_bones"] == 28 and s["n_surfaces"] == 29
     if patient_id == "phantom":
