@@ -30,6 +30,15 @@ class MeshError(ValueError):
     """The tetrahedral mesh cannot be assembled (inverted or degenerate elements, bad indices)."""
 
 
+def degenerate(nodes: np.ndarray, tets: np.ndarray, det: np.ndarray | None = None, rel: float = 1e-12) -> np.ndarray:
+    """Tets that are inverted or flat: 6V ≤ ``rel`` × (largest corner offset)³ — scale-free, so the same in mm and
+    in m. ``det`` (6V per tet) may be given when already computed."""
+    X = nodes[tets]
+    if det is None:
+        det = np.einsum("ij,ij->i", X[:, 1] - X[:, 0], np.cross(X[:, 2] - X[:, 0], X[:, 3] - X[:, 0]))
+    return det <= rel * np.max(np.abs(X - X[:, :1]), axis=(1, 2)) ** 3
+
+
 def tet_geometry(nodes: np.ndarray, tets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Shape-function gradients ``(ne, 4, 3)`` and volumes ``(ne,)`` of linear tetrahedra.
 
@@ -41,8 +50,7 @@ def tet_geometry(nodes: np.ndarray, tets: np.ndarray) -> tuple[np.ndarray, np.nd
     d1, d2, d3 = X[:, 1] - X[:, 0], X[:, 2] - X[:, 0], X[:, 3] - X[:, 0]
     c23, c31, c12 = np.cross(d2, d3), np.cross(d3, d1), np.cross(d1, d2)
     det = np.einsum("ij,ij->i", d1, c23)
-    scale = np.max(np.abs(X - X[:, :1]), axis=(1, 2)) ** 3
-    bad = det <= 1e-12 * scale
+    bad = degenerate(nodes, tets, det)
     if bad.any():
         first = int(np.flatnonzero(bad)[0])
         raise MeshError(f"{int(bad.sum())} of {len(tets)} tetrahedra are inverted or degenerate "

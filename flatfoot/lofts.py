@@ -27,7 +27,49 @@ def triangulate_polygon(uv: np.ndarray, ends) -> np.ndarray:
                      dtype=np.int64).reshape(-1, 3)
     if len(tri) == 0:
         raise TriangulationError("could not be triangulated")
-    return _restore_dropped_vertices(tri, uv)
+    return delaunay_flips(_restore_dropped_vertices(tri, uv), uv)
+
+
+def _angle(uv: np.ndarray, at: int, a: int, b: int) -> float:
+    u, v = uv[a] - uv[at], uv[b] - uv[at]
+    return float(np.arctan2(abs(u[0] * v[1] - u[1] * v[0]), u @ v))
+
+
+def _signed_area(uv: np.ndarray, t) -> float:
+    a, b, c = uv[list(t)]
+    return 0.5 * float((b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]))
+
+
+def delaunay_flips(tri: np.ndarray, uv: np.ndarray, max_passes: int = 1000) -> np.ndarray:
+    """Lawson's edge flips: every inner edge whose two opposite angles add up to more than π is flipped (when the
+    two triangles form a convex quad), until none is left — the constrained Delaunay triangulation of the same
+    vertices and outline, which maximises the smallest angle. Ear clipping alone left slivers 0.0003 mm high in the
+    skin's cap, and TetGen put a Steiner point on one of them (a zero-volume tet). Orientation is kept."""
+    tri = [tuple(int(i) for i in t) for t in tri]
+    for _ in range(max_passes):
+        owners: dict[tuple[int, int], list[tuple[int, int]]] = {}
+        for k, t in enumerate(tri):
+            for j in range(3):
+                a, b, c = t[j], t[(j + 1) % 3], t[(j + 2) % 3]
+                owners.setdefault((min(a, b), max(a, b)), []).append((k, c))
+        touched, flipped = set(), False
+        for (a, b), own in owners.items():
+            if len(own) != 2 or own[0][0] in touched or own[1][0] in touched:
+                continue
+            (k1, c), (k2, d) = own
+            if _angle(uv, c, a, b) + _angle(uv, d, a, b) <= np.pi + 1e-12:
+                continue
+            sign = np.sign(_signed_area(uv, tri[k1]))
+            new = [(c, d, a), (d, c, b)]
+            areas = [_signed_area(uv, t) for t in new]
+            if min(abs(x) for x in areas) < 1e-14 or len({np.sign(x) for x in areas}) != 1:
+                continue  # not a convex quad: the flip would fold
+            tri[k1], tri[k2] = [t if np.sign(x) == sign else (t[0], t[2], t[1]) for t, x in zip(new, areas)]
+            touched |= {k1, k2}
+            flipped = True
+        if not flipped:
+            return np.array(tri, dtype=np.int64).reshape(-1, 3)
+    raise TriangulationError(f"edge flips did not settle within {max_passes} passes")
 
 
 def _restore_dropped_vertices(tri: np.ndarray, uv: np.ndarray, tol: float = 1e-9) -> np.ndarray:

@@ -22,6 +22,7 @@ from scipy import sparse
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
+from .assembly import degenerate
 from .intersect import box_meets, boxes_overlap
 
 SOFT_TISSUE = "soft_tissue"
@@ -438,13 +439,15 @@ def region_table(mesh: VolumeMesh, plc: PLC):
 
 
 def quality(mesh: VolumeMesh) -> dict:
-    """Whole-mesh quality figures: dihedral angles (deg), radius–edge ratio, tet volumes (mm³), duplicates."""
+    """Whole-mesh quality figures: dihedral angles (deg), radius–edge ratio, tet volumes (mm³), inverted and flat
+    tets (:func:`assembly.degenerate`), duplicate nodes."""
     vol = tet_volumes(mesh.nodes_mm, mesh.tets)
     dih = dihedral_angles_deg(mesh.nodes_mm, mesh.tets)
     return {"min_dihedral_deg": float(dih.min()), "max_dihedral_deg": float(dih.max()),
             "n_tets_below_5_deg": int((dih.min(axis=1) < 5).sum()),
             "max_radius_edge": float(radius_edge_ratio(mesh.nodes_mm, mesh.tets).max()),
             "min_tet_volume_mm3": float(vol.min()), "n_inverted_tets": int((vol <= 0).sum()),
+            "n_degenerate_tets": int(degenerate(mesh.nodes_mm, mesh.tets).sum()),  # the FE assembly refuses these
             "n_duplicate_nodes": duplicate_nodes(mesh.nodes_mm)}
 
 

@@ -66,6 +66,36 @@ def test_zipper_joins_two_chains_counter_clockwise():
     assert np.isclose(np.abs(normals[:, 2]).sum() / 2, 3.0)  # the strip covers the 1 × 3 rectangle once
 
 
+def test_polygon_triangulation_is_delaunay_and_keeps_the_outline_and_holes():
+    from scipy.spatial import Delaunay
+
+    rng = np.random.default_rng(1)
+    th = np.sort(rng.uniform(0, 2 * np.pi, 40))
+    flat = np.c_[np.cos(th), 0.3 * np.sin(th)]  # a flat convex outline: ear clipping alone gives slivers
+    tri = lofts.triangulate_polygon(flat, [40])
+    assert {tuple(sorted(t)) for t in tri} == {tuple(sorted(t)) for t in Delaunay(flat).simplices}
+    # a square with a square hole: every outline edge kept, every triangle the same way round, every inner edge
+    # locally Delaunay (its two opposite angles add up to at most π)
+    outer = np.array([[0, 0], [10, 0], [10, 10], [0, 10]], float)
+    hole = np.array([[6, 3], [4, 3], [4, 7], [6, 7]], float)  # clockwise
+    uv = np.vstack([lofts.resample(np.vstack([outer, outer[:1]]), 41)[:-1], hole])
+    ends = [40, 44]
+    tri = lofts.triangulate_polygon(uv, ends)
+    areas = np.array([lofts._signed_area(uv, t) for t in tri])
+    assert (areas > 0).all() and np.isclose(areas.sum(), 100 - 8)
+    edges = {}
+    for k, t in enumerate(tri):
+        for j in range(3):
+            a, b = sorted((t[j], t[(j + 1) % 3]))
+            edges.setdefault((a, b), []).append(t[(j + 2) % 3])
+    for ring in ([*range(40)], [40, 41, 42, 43]):
+        for a, b in zip(ring, ring[1:] + ring[:1]):
+            assert len(edges[tuple(sorted((a, b)))]) == 1  # outline edges are kept, on one triangle each
+    for (a, b), opp in edges.items():
+        if len(opp) == 2:
+            assert lofts._angle(uv, opp[0], a, b) + lofts._angle(uv, opp[1], a, b) <= np.pi + 1e-9
+
+
 def test_zipper_loops_closes_a_tube_of_the_right_volume():
     def circle(k, z):
         a = 2 * np.pi * np.arange(k) / k

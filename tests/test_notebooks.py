@@ -67,7 +67,8 @@ def test_notebooks_run_on_ci_profile(patient, patient_id):
     assert fe["csm_decay_max_deviation"] < 2e-3 and fe["block_force_balance_error_pct"] < 0.5
     assert fe["solver"].startswith(("pardiso", "cholmod", "superlu"))
     vm = summary(patient_id, "03_volume_mesh")  # the ci profile's checks of the mesh (sizes are the paper's)
-    assert vm["n_inverted_tets"] == 0 and vm["n_duplicate_nodes"] == 0 and vm["max_region_components"] == 1
+    assert vm["n_inverted_tets"] == 0 and vm["n_degenerate_tets"] == 0 and vm["n_duplicate_nodes"] == 0
+    assert vm["max_region_components"] == 1
     assert vm["max_region_volume_error_pct"] <= 1.0 and vm["n_ligaments_not_on_their_bones"] == 0
     assert vm["n_fixed_nodes"] > 0 and vm["n_plantar_nodes"] > 0 and vm["meshing_time_s"] < 60
     st = summary(patient_id, "05_balanced_standing")  # issue 7's physics checks, on the ci profile
