@@ -37,6 +37,16 @@ def write_text(path: str | os.PathLike, text: str) -> Path:
     return write_bytes(path, text.encode("utf-8"))
 
 
+def write_figure(fig, path: str | os.PathLike, **savefig) -> Path:
+    """Save a matplotlib figure (PNG unless ``format`` says otherwise) and close it."""
+    import matplotlib.pyplot as plt  # noqa: PLC0415
+
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, **{"format": "png", **savefig})
+    plt.close(fig)
+    return Path(path)
+
+
 def _plain(value):
     """Turn numpy scalars into Python ones and non-finite floats into None (JSON has no NaN)."""
     if hasattr(value, "item") and not isinstance(value, (list, tuple, dict)):

@@ -66,7 +66,4 @@ def tendon_lines(ct: ConnectiveTissue, bones: dict[str, trimesh.Trimesh], forces
     axs[0].legend(fontsize=7, loc="upper right")
     fig.suptitle(f"Tendon lines of action; arrows: force × {mm_per_N:g} mm/N at the proximal end")
     fig.tight_layout()
-    with atomic.atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=130, format="png")
-    plt.close(fig)
-    return Path(path)
+    return atomic.write_figure(fig, path, dpi=130)

@@ -131,7 +131,4 @@ def joint_section(before: tuple[trimesh.Trimesh, trimesh.Trimesh], after: tuple[
     if title:
         fig.text(0.01, 0.01, title, fontsize=6, color="0.4")
     fig.tight_layout()
-    with atomic.atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=130, format="png")
-    plt.close(fig)
-    return Path(path)
+    return atomic.write_figure(fig, path, dpi=130)

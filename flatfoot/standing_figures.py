@@ -17,11 +17,6 @@ from .integrate import History  # noqa: E402
 from .pressure import BANDS_KPA, SensorGrid  # noqa: E402
 
 
-def _save(fig, path) -> Path:
-    with atomic.atomic_path(path) as tmp:
-        fig.savefig(tmp, bbox_inches="tight")
-    plt.close(fig)
-    return Path(path)
 
 
 def history(h: History, body_weight_N: float, path: str | Path) -> Path:
@@ -42,7 +37,7 @@ def history(h: History, body_weight_N: float, path: str | Path) -> Path:
     b.set_ylabel("energy (J)")
     b.legend(fontsize=7)
     fig.tight_layout()
-    return _save(fig, path)
+    return atomic.write_figure(fig, path, bbox_inches="tight")
 
 
 def _banded(ax, fig, mappable, label="pressure (kPa)"):
@@ -67,7 +62,7 @@ def fig4a(s: np.ndarray, v_mm: np.ndarray, p_kPa: np.ndarray, length_mm: float, 
     _banded(ax, fig, sc)
     if title:
         fig.text(0.01, 0.005, title, fontsize=5)
-    return _save(fig, path)
+    return atomic.write_figure(fig, path, bbox_inches="tight")
 
 
 def platform(grid: SensorGrid, path: str | Path, title: str | None = None) -> Path:
@@ -86,4 +81,4 @@ def platform(grid: SensorGrid, path: str | Path, title: str | None = None) -> Pa
     _banded(ax, fig, im)
     if title:
         fig.text(0.01, 0.005, title, fontsize=5)
-    return _save(fig, path)
+    return atomic.write_figure(fig, path, bbox_inches="tight")

@@ -278,8 +278,7 @@ def region_components(tets: np.ndarray, region: np.ndarray, n_regions: int) -> n
     """Number of face-connected components of each region's tets."""
     a, b, _, _ = face_neighbours(tets)
     same = region[a] == region[b]
-    g = sparse.coo_matrix((np.ones(same.sum()), (a[same], b[same])), shape=(len(tets), len(tets)))
-    _, label = connected_components(g, directed=False)
+    label = _joined(len(tets), a[same], b[same])
     return np.array([len(np.unique(label[region == r])) for r in range(n_regions)], dtype=int)
 
 
@@ -309,6 +308,12 @@ def face_neighbours(tets: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarra
     return owner[order[pos]], owner[order[pos + 1]], key[order[pos]], np.c_[owner[once], faces[once]]
 
 
+def _joined(n_tets: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Component label of every tet, tets ``a[i]`` and ``b[i]`` being joined."""
+    g = sparse.coo_matrix((np.ones(len(a)), (a, b)), shape=(n_tets, n_tets))
+    return connected_components(g, directed=False)[1]
+
+
 def _rows_in(rows: np.ndarray, table: np.ndarray) -> np.ndarray:
     """Whether each row of ``rows`` (k, 3) is a row of ``table`` (both sorted within rows)."""
     view = lambda a: np.ascontiguousarray(a, dtype=np.int64).view([("", np.int64)] * 3).ravel()  # noqa: E731
@@ -324,8 +329,7 @@ def heal_regions(mesh: VolumeMesh, plc: PLC) -> int:
     (``mesh.region`` is changed in place)."""
     a, b, shared, _ = face_neighbours(mesh.tets)
     free = ~_rows_in(shared, np.sort(plc.faces, axis=1))
-    g = sparse.coo_matrix((np.ones(free.sum()), (a[free], b[free])), shape=(len(mesh.tets),) * 2)
-    _, label = connected_components(g, directed=False)
+    label = _joined(len(mesh.tets), a[free], b[free])
     vol = tet_volumes(mesh.nodes_mm, mesh.tets)
     n_regions = max(len(mesh.regions), int(mesh.region.max()) + 1)
     share = sparse.coo_matrix((vol, (label, mesh.region)), shape=(label.max() + 1, n_regions)).toarray()
@@ -343,8 +347,7 @@ def split_pockets(mesh: VolumeMesh) -> int:
     soft = np.flatnonzero(np.asarray(mesh.materials) == SOFT_TISSUE)
     in_soft = np.isin(mesh.region, soft)
     keep = in_soft[a] & in_soft[b]
-    g = sparse.coo_matrix((np.ones(keep.sum()), (a[keep], b[keep])), shape=(len(mesh.tets),) * 2)
-    _, label = connected_components(g, directed=False)
+    label = _joined(len(mesh.tets), a[keep], b[keep])
     vol = tet_volumes(mesh.nodes_mm, mesh.tets)
     comps = np.unique(label[in_soft])
     size = np.array([vol[label == c].sum() for c in comps])

@@ -78,7 +78,7 @@ def plantar_nodes(mesh: VolumeMesh, axes: FootAxes, path: str | Path, title: str
     fig.colorbar(sc, ax=ax, label="tributary area (mm²)", shrink=0.7)
     if title:
         fig.text(0.01, 0.005, title, fontsize=5)
-    return _save(fig, path)
+    return atomic.write_figure(fig, path, bbox_inches="tight")
 
 
 def quality_histogram(mesh: VolumeMesh, path: str | Path) -> Path:
@@ -95,11 +95,4 @@ def quality_histogram(mesh: VolumeMesh, path: str | Path) -> Path:
     b.set_yscale("log")
     b.set_xlabel("radius–edge ratio (regular tet 0.61)")
     fig.tight_layout()
-    return _save(fig, path)
-
-
-def _save(fig, path) -> Path:
-    with atomic.atomic_path(path) as tmp:
-        fig.savefig(tmp, bbox_inches="tight")
-    plt.close(fig)
-    return Path(path)
+    return atomic.write_figure(fig, path, bbox_inches="tight")
