@@ -597,8 +597,9 @@ def _transport(e: np.ndarray, t_from: np.ndarray, t_to: np.ndarray) -> np.ndarra
 def _clear_of_end_rings(path: np.ndarray, r: float, both: bool, reach: float = 2.5) -> np.ndarray:
     """``path`` without the points within ``reach`` × r of its first point (and of its last, with ``both``).
 
-    The end rings face the patch normals, not the path: a ring closer to them than about 2 r would cut through
-    them where the path turns away from the normal (seen: flexor hallucis longus leaving the hallux at 95°)."""
+    The end rings lean toward the patch normals, not along the path: a ring closer to them than about 2 r would cut
+    through them where the path turns away from the normal (seen: flexor hallucis longus leaving the hallux at
+    95°)."""
     d0 = np.linalg.norm(path - path[0], axis=1)
     first = int(np.argmax(d0 >= reach * r)) if (d0 >= reach * r).any() else len(path) - 1
     keep = np.r_[0, np.arange(max(first, 1), len(path))]
@@ -624,9 +625,9 @@ def tube(mesh_b: trimesh.Trimesh, patch: Patch, path: np.ndarray, r: float, n: n
     tangents /= np.linalg.norm(tangents, axis=1)[:, None]
     # the first ring halves the turn from the patch normal to the path (a ring facing the normal would be cut by
     # the tube's first segment where the path turns away at 90°); likewise the last ring of a round band
-    tangents[0] = _unit(n / np.linalg.norm(n) + _unit(path[1] - path[0]))
+    tangents[0] = _unit(_unit(n) + _unit(path[1] - path[0]))
     if end is not None:
-        tangents[-1] = _unit(-end[2] / np.linalg.norm(end[2]) + _unit(path[-1] - path[-2]))
+        tangents[-1] = _unit(_unit(-end[2]) + _unit(path[-1] - path[-2]))
     # rotation-minimising frame along the path (parallel transport of the first normal)
     e1 = xp[loop[0]] - path[0]  # from the patch, so the rings do not depend on the scene's orientation
     e1 -= (e1 @ tangents[0]) * tangents[0]

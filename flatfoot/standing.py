@@ -131,9 +131,8 @@ def element_stress(sm: StandingModel, mesh: VolumeMesh, u: np.ndarray) -> dict[s
     U = u.reshape(-1, 3)[mesh.tets]  # (ne, 4, 3)
     grad = np.einsum("eai,eaj->eij", U, G)  # ∂u_i/∂x_j
     eps = 0.5 * (grad + grad.transpose(0, 2, 1))
-    mats = mesh.material_of_tet()
-    lam = np.array([sm.materials[m].lam for m in mats])
-    mu = np.array([sm.materials[m].mu for m in mats])
+    lam = np.array([sm.materials[m].lam for m in mesh.materials])[mesh.region]  # per region, then per tet
+    mu = np.array([sm.materials[m].mu for m in mesh.materials])[mesh.region]
     tr = np.trace(eps, axis1=1, axis2=2)
     sigma = lam[:, None, None] * tr[:, None, None] * np.eye(3) + 2 * mu[:, None, None] * eps
     dev = sigma - np.trace(sigma, axis1=1, axis2=2)[:, None, None] * np.eye(3) / 3
