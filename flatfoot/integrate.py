@@ -48,6 +48,7 @@ class Model:
     contact: PenaltyContact | None = None
     ground: Ground | None = None
     linear: LinearConstraints | None = None  #: general constraints Aᵀu = u_c(t), besides the eliminated ones
+    ramp_s: float = 0.0  #: tendon and ground forces rise smoothly from 0 over this time (0: applied at once)
 
     def __post_init__(self):
         n = 3 * len(self.nodes)
@@ -63,10 +64,20 @@ class Model:
             raise ValueError(f"the general constraint matrix A must have {n} rows")
         if (self.contact is None) != (self.ground is None):
             raise ValueError("contact and ground go together: give both or neither")
+        if self.ramp_s < 0:
+            raise ValueError(f"ramp_s must be ≥ 0, got {self.ramp_s}")
         if self.contact is not None:
             clash = np.intersect1d(self.contact.nodes, self.constraints.dofs // 3)
             if len(clash):
                 raise ValueError(f"{len(clash)} contact candidate nodes are also constrained (e.g. node {clash[0]})")
+
+    def load_factor(self, t: float) -> float:
+        """λ(t) ∈ [0, 1] multiplying the tendon and ground forces: the smoothstep 3τ² − 2τ³ of τ = t / ramp_s
+        (its rate is zero at both ends, so the ramp itself excites no jump), 1 after the ramp."""
+        if self.ramp_s <= 0 or t >= self.ramp_s:
+            return 1.0
+        tau = max(t, 0.0) / self.ramp_s
+        return tau * tau * (3.0 - 2.0 * tau)
 
     @property
     def n_dof(self) -> int:
@@ -253,7 +264,8 @@ def step(st: Stepper, s: State, active: np.ndarray | None = None) -> tuple[State
     u_star = s.u + h * s.v
     a = np.empty(m.n_dof)
     a[c] = m.constraints.acceleration(s.u, s.v, t1, h)
-    r = m.f_ext - m.K @ u_star - m.C @ s.v
+    lam = m.load_factor(t1)
+    r = lam * m.f_ext - m.K @ u_star - m.C @ s.v
     rhs = r[free] - st.S_fc @ a[c] if len(c) else r[free]
     a0 = st.factor.solve(rhs)
     L = None
@@ -266,7 +278,7 @@ def step(st: Stepper, s: State, active: np.ndarray | None = None) -> tuple[State
         g = m.ground
         x0 = m.nodes[m.contact.nodes] @ g.normal + st.P @ (u_star[free] + h * h * a0)
         z_star = z_g + h * w_g
-        cvec = z_star + h * h * g.force_N / g.mass_kg - x0
+        cvec = z_star + h * h * lam * g.force_N / g.mass_kg - x0
         H = (h * h) * (st.W + 1.0 / g.mass_kg)
         f, active, _ = solve_penalty(cvec, m.contact.k_N_per_m, H, active)
         if L is not None:
@@ -276,7 +288,7 @@ def step(st: Stepper, s: State, active: np.ndarray | None = None) -> tuple[State
         else:  # Z f: read only the active rows when few are active, else one BLAS pass without a copy
             on = np.flatnonzero(f)
             a[free] = a0 + (f[on] @ st.Zt[on] if 4 * len(on) < len(f) else f @ st.Zt)
-        a_g = (g.force_N - f.sum()) / g.mass_kg
+        a_g = (lam * g.force_N - f.sum()) / g.mass_kg
         w_g = w_g + h * a_g
         z_g = z_star + h * h * a_g
     else:
@@ -321,8 +333,9 @@ def simulate(model: Model, dt: float, t_end: float, record_every: int = 1, progr
             if len(model.constraints.dofs) else 0.0  # max |Aᵀu − u_c|
         if model.linear is not None:
             err = max(err, float(np.abs(model.linear.error(s.u, s.t)).max()))
-        hist.rows.append((s.t, model.ground.force_N if model.ground else 0.0, float(f.sum()), reaction_n, kin,
-                          strain, con, work, float(d.max()) if len(d) else 0.0, int((f > 0).sum()), s.ground_z, err))
+        push = model.ground.force_N * model.load_factor(s.t) if model.ground else 0.0
+        hist.rows.append((s.t, push, float(f.sum()), reaction_n, kin, strain, con, work,
+                          float(d.max()) if len(d) else 0.0, int((f > 0).sum()), s.ground_z, err))
         return kin + strain + con
 
     record(s)
@@ -330,9 +343,10 @@ def simulate(model: Model, dt: float, t_end: float, record_every: int = 1, progr
     for k in range(1, n_steps + 1):
         new, active = step(st, s, active)
         du = new.u - s.u
-        work += float(model.f_ext @ du)
+        lam = 0.5 * (model.load_factor(s.t) + model.load_factor(new.t))  # the forces' mean over the step
+        work += lam * float(model.f_ext @ du)
         if model.ground is not None:
-            work += model.ground.force_N * (new.ground_z - s.ground_z)
+            work += lam * model.ground.force_N * (new.ground_z - s.ground_z)
         if len(model.constraints.dofs):
             work += float(new.reactions @ du[model.constraints.dofs])
         if model.linear is not None:

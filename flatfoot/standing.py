@@ -2,7 +2,9 @@
 
 The shank is held at its cut (the ``fixed`` nodes, CSM with ω), every tendon pulls its end-face nodes along its
 line of action with its Table II force scaled to the body weight, and the rigid ground, pushed up by the body weight,
-meets the ``plantar`` nodes through penalty contact (eq. 4, or the area form). No gravity, as in the paper.
+meets the ``plantar`` nodes through penalty contact (eq. 4, or the area form). No gravity, as in the paper. The
+paper does not say how the load was applied; here tendon and ground forces rise smoothly over ``ramp_s`` (a step
+load on the block rings for longer than 0.1 s at the paper's c = 100 Pa·s).
 SI inside (m, N, kg, s); pressures in kPa.
 """
 
@@ -30,6 +32,7 @@ class StandingParams:
     consistent_mass: bool = True  #: consistent (True) or lumped (False) inertia
     dt_s: float = 1e-3  #: time step of the implicit scheme
     t_end_s: float = 0.1  #: the paper's 0.1 s
+    ramp_s: float = 0.05  #: tendon and ground forces rise smoothly over this time (our choice: the paper gives none)
     ground_mass_kg: float = 1.0  #: the block's mass (a numerical parameter: the paper gives none)
 
 
@@ -81,7 +84,7 @@ def build(mesh: VolumeMesh, tendons: dict[str, dict], body_weight_N: float, up: 
         pc = contact.area_penalty(plantar, area * 1e-6, k_p)
     weight = body_weight_N * p.body_weight_share
     ground = contact.Ground(force_N=weight, mass_kg=p.ground_mass_kg, normal=np.asarray(up, float))
-    model = integrate.Model(nodes, P.K_ela(used), P.K_vis(used), M, cons, f_ext, pc, ground)
+    model = integrate.Model(nodes, P.K_ela(used), P.K_vis(used), M, cons, f_ext, pc, ground, ramp_s=p.ramp_s)
     return StandingModel(model, weight, forces, plantar, area, used, P)
 
 

@@ -19,7 +19,9 @@ volume_soft_tissue_max_volume_mm3: 0.0
 volume_bone_max_volume_mm3: 0.0
 plantar_max_height_mm: 25.0
 fine_max_volume_mm3: 0.9
-# 05_balanced_standing: implicit step and end time (the paper: 0.1 s), and a check run at a ten times smaller step
-dt_s: 0.001
+# 05_balanced_standing: implicit step, end time (the paper: 0.1 s), load ramp (our choice), and a check run at a ten
+# times smaller step
+dt_s: 0.002
 t_end_s: 0.1
+ramp_s: 0.05
 step_check: true

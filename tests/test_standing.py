@@ -77,3 +77,25 @@ def test_element_stress_of_a_uniform_stretch_is_hookes_law(block_foot):
         assert np.allclose(out["von_mises_Pa"][sel], abs(s_zz - s_xx), rtol=1e-9)
         assert np.allclose(out["volumetric_strain"][sel], e)
         assert np.allclose(out["min_principal_Pa"][sel], s_xx, rtol=1e-9)
+
+
+def test_a_ramped_load_is_followed_quasi_statically_and_a_step_load_overshoots(block_foot):
+    """λ(t) = 3τ² − 2τ³: 0, ½ and 1 at the ramp's start, middle and end, with zero rate at both ends. A ramp much
+    longer than the block's period is followed quasi-statically (contact force ≈ λ(t) × weight all the way); the
+    same load applied at once overshoots the weight before it settles."""
+    mesh, tendons = block_foot
+    ramp = standing.build(mesh, tendons, 40.0, np.array([0, 0, 1.0]),
+                          standing.StandingParams(ramp_s=0.1)).model
+    lam = np.array([ramp.load_factor(t) for t in (-1.0, 0.0, 0.05, 0.1, 0.2)])
+    assert np.allclose(lam, [0, 0, 0.5, 1, 1])
+    eps = 1e-6
+    assert ramp.load_factor(eps) < 1e-9 and 1 - ramp.load_factor(0.1 - eps) < 1e-9  # no jump in the rate
+    _, hist, _ = integrate.simulate(ramp, 1e-3, 0.15, progress=False)
+    t, push, f = hist["t_s"], hist["ground_force_N"], hist["contact_force_N"]
+    assert np.allclose(push, 40.0 * np.array([ramp.load_factor(x) for x in t]))
+    assert np.abs(f - push).max() < 0.02 * 40.0
+    step = standing.build(mesh, tendons, 40.0, np.array([0, 0, 1.0]), standing.StandingParams(ramp_s=0.0)).model
+    _, hist_step, _ = integrate.simulate(step, 1e-4, 0.02, progress=False)
+    assert hist_step["contact_force_N"].max() > 1.2 * 40.0
+    with pytest.raises(ValueError, match="ramp_s"):
+        integrate.Model(ramp.nodes, ramp.K, ramp.C, ramp.M, ramp.constraints, ramp_s=-1.0)
