@@ -19,6 +19,7 @@ import trimesh
 
 from . import atomic, paths
 from . import bones as canon
+from .measured_pressure import write_grid
 
 LAYOUT = paths.DATA / "phantom"
 
@@ -83,8 +84,33 @@ def phantom_surfaces() -> tuple[dict[str, trimesh.Trimesh], trimesh.Trimesh]:
     return {name: bone_surface(table.loc[name]) for name in canon.CANONICAL_BONES}, skin_surface()
 
 
+def footprint_grid(pitch_mm: float = 5.0, angle_deg: float = 15.0, mirror: bool = False,
+                   margin_mm: float = 20.0) -> np.ndarray:
+    """A synthetic platform picture (kPa) of the phantom's footprint (``data/phantom/footprint.csv``: paraboloid
+    blobs p = peak·(1 − r²), the largest wins), turned by ``angle_deg`` on the plate, seen from above (or its mirror
+    image), sampled at the centres of ``pitch_mm`` sensors. Rows run along the plate's y, heel toward row 0."""
+    b = pd.read_csv(LAYOUT / "footprint.csv")
+    t = np.radians(angle_deg)
+    R = np.array([[np.cos(t), -np.sin(t)], [np.sin(t), np.cos(t)]])
+    # foot coordinates (x anterior, y medial) → plate (X, Y): the foot's long axis along Y for angle 0; a right
+    # foot seen from above has its medial side toward −X
+    corners = np.array([[x, y] for x in (0, 250) for y in (-70, 70)]) @ np.array([[0, 1], [-1, 0]]) @ R.T
+    lo, hi = corners.min(axis=0) - margin_mm, corners.max(axis=0) + margin_mm
+    nx, ny = (np.ceil((hi - lo) / pitch_mm)).astype(int)
+    X, Y = np.meshgrid(lo[0] + (np.arange(nx) + 0.5) * pitch_mm, lo[1] + (np.arange(ny) + 0.5) * pitch_mm)
+    foot = np.column_stack([X.ravel(), Y.ravel()]) @ R @ np.array([[0, -1], [1, 0]])  # plate → foot (x, y)
+    if mirror:
+        foot[:, 1] = -foot[:, 1]
+    P = np.zeros(len(foot))
+    for r in b.itertuples():
+        rho2 = ((foot[:, 0] - r.cx_mm) / r.ax_mm) ** 2 + ((foot[:, 1] - r.cy_mm) / r.ay_mm) ** 2
+        P = np.maximum(P, r.peak_kPa * np.clip(1.0 - rho2, 0.0, None))
+    return P.reshape(ny, nx)
+
+
 def write_phantom(folder: str | Path) -> Path:
-    """Write the phantom as a patient folder (``patient.toml``, ``bones/*.stl``, ``skin/skin.stl``)."""
+    """Write the phantom as a patient folder (``patient.toml``, ``bones/*.stl``, ``skin/skin.stl``, and a synthetic
+    measured pressure grid ``pressure/platform.csv``)."""
     folder = Path(folder)
     bones, skin = phantom_surfaces()
     for name, mesh in bones.items():
@@ -97,6 +123,9 @@ def write_phantom(folder: str | Path) -> Path:
              f"height_m = {sub['height_m']}", "", "[units]", 'length = "mm"', "", "[bones]"]
     lines += [f'{name} = "bones/{name}.stl"' for name in bones]
     lines += ["", "[skin]", 'file = "skin/skin.stl"', ""]
+    write_grid(folder / "pressure" / "platform.csv", footprint_grid(), 5.0,
+               device="synthetic: flatfoot.phantom.footprint_grid from data/phantom/footprint.csv, not a measurement")
+    lines += ["[pressure]", 'file = "pressure/platform.csv"', ""]
     atomic.write_text(folder / "patient.toml", "\n".join(lines))
     return folder
 
