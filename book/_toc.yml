@@ -7,3 +7,4 @@ chapters:
   - file: executed/03_volume_mesh
   - file: executed/04_fe_formulation
   - file: executed/05_balanced_standing
+  - file: executed/06_validation

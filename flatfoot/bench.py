@@ -107,6 +107,62 @@ def _timed(label: str, fn, rows: list, target: str = ""):
     return out
 
 
+def _profile(profile: str) -> dict:
+    import yaml  # noqa: PLC0415
+
+    return yaml.safe_load((paths.ROOT / "params" / f"{profile}.yaml").read_text())
+
+
+def standing_rows(profile: str, patient_id: str = "bodyparts3d_right_foot") -> list[tuple[str, str, str]]:
+    """The balanced-standing run on the default foot's chapter-3 mesh at the profile's step (issue 7: ≤ 15 s on
+    2 cores for the paper profile), built and run in this process; needs the chapters run (``make book``)."""
+    from . import connective, frame, integrate, standing, surfaces, volume_io  # noqa: PLC0415
+
+    root = paths.BUILD if profile == "paper" else paths.BUILD / profile
+    runs = root / "runs" / patient_id
+    if not (runs / "03_volume_mesh" / "volume_mesh.npz").is_file():
+        return [(f"standing, {patient_id}: not measured", "", f"run `make book PROFILE={profile}` first")]
+    prof = _profile(profile)
+    bones = surfaces.load_prepared(runs / "01_surface_meshes")[0]
+    _, tendons = connective.load_saved(runs / "02_connective_tissue")
+    mesh = volume_io.load(runs / "03_volume_mesh")
+    axes = frame.plantar_frame(bones)
+    body_weight = json.loads((runs / "05_balanced_standing" / "summary.json").read_text())["body_weight_N"] \
+        if (runs / "05_balanced_standing" / "summary.json").is_file() else 608.0
+    p = standing.StandingParams(dt_s=prof["dt_s"], t_end_s=prof["t_end_s"], ramp_s=prof.get("ramp_s", 0.05))
+    t0 = time.perf_counter()
+    sm = standing.build(mesh, tendons, body_weight, axes.up, p)
+    t_build = time.perf_counter() - t0
+    _, _, tim = integrate.simulate(sm.model, p.dt_s, p.t_end_s, progress=False)
+    t_run = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    integrate.static_equilibrium(sm.model)
+    t_static = time.perf_counter() - t0
+    pre = f"standing, {patient_id} ({len(mesh.nodes_mm):,} nodes)"
+    return [(f"{pre}: model (assembly, materials, loads) (s)", f"{t_build:.2f}", ""),
+            (f"{pre}: factorisation + contact flexibility (s)",
+             f"{tim['factorisation_s'] + tim['flexibility_s']:.2f}", ""),
+            (f"{pre}: {tim['n_steps']} steps of {p.dt_s * 1e3:g} ms (s)", f"{tim['steps_s']:.2f}", ""),
+            (f"{pre}: whole 0.1 s run incl. model (s)", f"{t_run:.2f}", "≤ 15" if profile == "paper" else ""),
+            (f"{pre}: static equilibrium (s)", f"{t_static:.2f}", "")]
+
+
+def book_rows(profile: str, patient: str = "bodyparts3d_right_foot") -> list[tuple[str, str, str]]:
+    """Each chapter's execution time from papermill's record in the executed notebooks, and their sum (issue 7:
+    the paper-profile book ≤ 5 min; the ci profile of all notebooks ≤ 3 min)."""
+    folder = paths.BUILD / "executed" / profile / patient
+    books = sorted(folder.glob("[0-9][0-9]_*.ipynb"))
+    if not books:
+        return [(f"book, {profile}, {patient}: not measured", "", f"run `make book PROFILE={profile}` first")]
+    rows, total = [], 0.0
+    for nb in books:
+        d = float(json.loads(nb.read_text())["metadata"].get("papermill", {}).get("duration") or 0.0)
+        total += d
+        rows.append((f"book, {profile}: {nb.stem} (s)", f"{d:.1f}", ""))
+    rows.append((f"book, {profile}: all chapters (s)", f"{total:.1f}", "≤ 300" if profile == "paper" else "≤ 180"))
+    return rows
+
+
 def main(profile: str = "paper", sizes: tuple[str, ...] = ("paper", "10x")) -> int:
     rows: list[tuple[str, str, str]] = []
     with tempfile.TemporaryDirectory() as tmp:
@@ -143,6 +199,9 @@ def main(profile: str = "paper", sizes: tuple[str, ...] = ("paper", "10x")) -> i
             (f"{p}: peak RSS (GB)", f"{r['peak_rss_GB']:.2f}", "≤ 12" if size == "10x" else ""),
             (f"{p}: {r['solver']}", "", ""),
         ]
+    print("… standing on the default foot", file=sys.stderr, flush=True)
+    rows += standing_rows(profile)
+    rows += book_rows(profile)
     rows.append(("this process: peak RSS (GB)", f"{_peak_rss_gb():.2f}", ""))
     width = max(len(r[0]) for r in rows)
     vwidth = max(len(r[1]) for r in rows)

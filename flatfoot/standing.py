@@ -10,6 +10,7 @@ SI inside (m, N, kg, s); pressures in kPa.
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -29,6 +30,7 @@ class StandingParams:
     area_penalty_Pa_per_m: float = 0.0  #: k_p of the area form; 0: the paper's k spread over the mean area
     omega: float = 1000.0  #: CSM ω (s⁻¹)
     damping_scale: float = 1.0  #: multiplies every material's viscous modulus c
+    soft_tissue_stiffness_scale: float = 1.0  #: multiplies the soft tissue's E (and so eq. 4's penalty)
     consistent_mass: bool = True  #: consistent (True) or lumped (False) inertia
     dt_s: float = 1e-3  #: time step of the implicit scheme
     t_end_s: float = 0.1  #: the paper's 0.1 s
@@ -48,22 +50,24 @@ class StandingModel:
 
 
 def build(mesh: VolumeMesh, tendons: dict[str, dict], body_weight_N: float, up: np.ndarray,
-          params: StandingParams | None = None) -> StandingModel:
+          params: StandingParams | None = None, partial: assembly.PartialMatrices | None = None) -> StandingModel:
     """The integrator's model of the mesh: K_ela, K_vis, M from the per-material partial matrices (eqs. 1–2),
     CSM constraints on the fixed nodes, tendon forces (``tendons``: chapter 2's ``tendons.json``, forces at the
     chapter's body weight, scaled here by ``body_weight_share``), penalty contact on the plantar nodes and the
-    ground pushed along ``up`` by the body weight."""
+    ground pushed along ``up`` by the body weight. ``partial``: the mesh's per-material matrices, when a study
+    builds several models of one mesh (they depend on the mesh only)."""
     p = params or StandingParams()
     if p.penalty not in ("paper", "area"):
         raise ValueError(f"penalty must be 'paper' or 'area', got {p.penalty!r}")
-    mats = {n: m.scaled(viscosity=p.damping_scale) for n, m in load_materials().items()}
+    mats = {n: m.scaled(stiffness=p.soft_tissue_stiffness_scale if n == "soft_tissue" else 1.0,
+                        viscosity=p.damping_scale) for n, m in load_materials().items()}
     names = sorted(set(mesh.materials))
     missing = [n for n in names if n not in mats]
     if missing:
         raise ValueError(f"materials {missing} of the mesh are not in data/materials.csv")
     code = np.array([names.index(m) for m in mesh.materials])[mesh.region]
     nodes = mesh.nodes_m
-    P = assembly.assemble_partial(nodes, mesh.tets, code, names)
+    P = partial if partial is not None else assembly.assemble_partial(nodes, mesh.tets, code, names)
     used = {n: mats[n] for n in names}
     M = P.M(used) if p.consistent_mass else P.lumped_mass(used)
     fixed = mesh.node_sets["fixed"]
@@ -125,6 +129,40 @@ def plantar_result(sm: StandingModel, state: integrate.State, axes_long: np.ndar
     grid = pressure.sensor_grid(s * axis.length_mm, v, f, sensor_pitch_mm)
     return {"p_kPa": pressure.nodal_pressure_kPa(f, sm.plantar_area_mm2), "s": s, "v_mm": v, "axis": axis,
             "summary": summ, "regions": regions, "arch_index": ai, "grid": grid}
+
+
+def key_figures(c: dict, res: dict) -> dict:
+    """The run's figures under their summary.json names: ``c`` from :func:`checks`, ``res`` from
+    :func:`plantar_result`."""
+    s, regions = res["summary"], res["regions"]
+    out = {"peak_pressure_kPa": s["peak_pressure_kPa"], "mean_pressure_kPa": s["mean_pressure_kPa"],
+           "contact_area_cm2": s["contact_area_cm2"], "n_contact_nodes": s["n_contact_nodes"],
+           "contact_force_N": c["contact_force_N"], "body_weight_N": c["body_weight_N"],
+           "force_balance_error_pct": c["force_balance_error_pct"],
+           "reaction_balance_error_pct": c["reaction_balance_error_pct"]}
+    out.update({f"{k}_share_pct": float(v["share_pct"]) for k, v in regions.items()})
+    out.update(arch_index=res["arch_index"], sensor_peak_pressure_kPa=float(res["grid"].pressure_kPa.max()))
+    return out
+
+
+def run(mesh: VolumeMesh, tendons: dict[str, dict], body_weight_N: float, axes_long: np.ndarray, up: np.ndarray,
+        params: StandingParams | None = None, partial: assembly.PartialMatrices | None = None,
+        static: bool = False, sensor_pitch_mm: float = 5.0) -> dict:
+    """One standing run (``static``: the static equilibrium instead) reduced to its :func:`key_figures`, with
+    ``run_time_s`` and, for a dynamic run, ``kinetic_decays``: one row of a convergence or sensitivity study."""
+    p = params or StandingParams()
+    t0 = time.perf_counter()
+    sm = build(mesh, tendons, body_weight_N, up, p, partial)
+    if static:
+        state, hist = integrate.static_equilibrium(sm.model), None
+    else:
+        state, hist, _ = integrate.simulate(sm.model, p.dt_s, p.t_end_s, progress=False)
+    c = checks(sm, state, hist)
+    out = key_figures(c, plantar_result(sm, state, axes_long, sensor_pitch_mm))
+    out["run_time_s"] = time.perf_counter() - t0
+    if hist is not None:
+        out["kinetic_decays"] = c["kinetic_decays"]
+    return out
 
 
 def element_stress(sm: StandingModel, mesh: VolumeMesh, u: np.ndarray) -> dict[str, np.ndarray]:

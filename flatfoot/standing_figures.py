@@ -65,20 +65,40 @@ def fig4a(s: np.ndarray, v_mm: np.ndarray, p_kPa: np.ndarray, length_mm: float, 
     return atomic.write_figure(fig, path, bbox_inches="tight")
 
 
-def platform(grid: SensorGrid, path: str | Path, title: str | None = None) -> Path:
-    """The sensor grid as a platform shows it: each sensor's pressure on the banded scale, empty sensors white."""
+def _platform_panel(ax, grid: SensorGrid, heading: str):
     cmap = plt.get_cmap("jet", len(BANDS_KPA) - 1).copy()
     cmap.set_under("white")
     norm = BoundaryNorm(BANDS_KPA, cmap.N, clip=False)
     P = np.where(grid.force_N > 0, grid.pressure_kPa, -1.0)
-    fig, ax = plt.subplots(figsize=(4.2, 6.5), dpi=130)
     im = ax.pcolormesh(-grid.v_edges_mm, grid.u_edges_mm, P, cmap=cmap, norm=norm)
     ax.set_aspect("equal")
     ax.set_xlabel("medial ← → lateral (mm)")
     ax.set_ylabel("from the heel (mm)")
-    ax.set_title(f"{grid.pitch_mm:g} mm sensors: peak {grid.pressure_kPa.max():.0f} kPa, "
+    ax.set_title(f"{heading}{grid.pitch_mm:g} mm sensors: peak {grid.pressure_kPa.max():.0f} kPa, "
                  f"{grid.contact_area_cm2:.0f} cm²", fontsize=9)
-    _banded(ax, fig, im)
+    return im
+
+
+def platform(grid: SensorGrid, path: str | Path, title: str | None = None) -> Path:
+    """The sensor grid as a platform shows it: each sensor's pressure on the banded scale, empty sensors white."""
+    fig, ax = plt.subplots(figsize=(4.2, 6.5), dpi=130)
+    _banded(ax, fig, _platform_panel(ax, grid, ""))
+    if title:
+        fig.text(0.01, 0.005, title, fontsize=5)
+    return atomic.write_figure(fig, path, bbox_inches="tight")
+
+
+def fig4b(simulated: SensorGrid, measured: SensorGrid, path: str | Path, measured_label: str = "measured",
+          title: str | None = None) -> Path:
+    """Fig. 4 side by side: the simulated footprint on sensors (left) and the measured platform picture aligned to
+    its foot axis (right), on one banded scale and one length scale."""
+    fig, (a, b) = plt.subplots(1, 2, figsize=(8.4, 6.5), dpi=130, sharey=True)
+    _platform_panel(a, simulated, "(a) simulated,\n")
+    im = _platform_panel(b, measured, f"(b) {measured_label},\n")
+    lo = min(simulated.u_edges_mm[0], measured.u_edges_mm[0])
+    hi = max(simulated.u_edges_mm[-1], measured.u_edges_mm[-1])
+    a.set_ylim(lo, hi)
+    _banded(b, fig, im)
     if title:
         fig.text(0.01, 0.005, title, fontsize=5)
     return atomic.write_figure(fig, path, bbox_inches="tight")

@@ -14,8 +14,10 @@ volume_min_dihedral_deg: 10.0
 volume_soft_tissue_max_volume_mm3: 0.0
 volume_bone_max_volume_mm3: 0.0
 plantar_max_height_mm: 25.0
+convergence_max_volume_mm3: [60.0, 20.0]
 fine_max_volume_mm3: 20.0
 dt_s: 0.002
 t_end_s: 0.1
 ramp_s: 0.05
 step_check: false
+sensitivity_factors: ["p_coef (eq. 4)", "mass matrix", "time step"]   # a smoke test of the study; paper: all

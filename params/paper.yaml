@@ -18,6 +18,7 @@ volume_min_dihedral_deg: 0.0   # no dihedral bound: with Y the thin tets lie on 
 volume_soft_tissue_max_volume_mm3: 0.0
 volume_bone_max_volume_mm3: 0.0
 plantar_max_height_mm: 25.0
+convergence_max_volume_mm3: [4.0, 0.9]   # 06_validation: mesh convergence, refinements of this profile's mesh (max tet volume)
 fine_max_volume_mm3: 0.9
 # 05_balanced_standing: implicit step, end time (the paper: 0.1 s), load ramp (our choice), and a check run at a ten
 # times smaller step

@@ -19,12 +19,15 @@ def test_a_grid_reads_back_with_its_sensor_size_and_the_exact_force_area_and_pea
     g = _read(tmp_path, P, device="synthetic")
     assert g.pressure_kPa.shape == P.shape and np.allclose(g.pressure_kPa, P, rtol=1e-5)
     assert g.row_pitch_mm == g.col_pitch_mm == 5.0 and g.meta["device"] == "synthetic"
-    res = mp.summarise(mp.align(g))
+    res = mp.summarise(mp.align(g), g)
     s = res["summary"]
     assert s["peak_pressure_kPa"] == pytest.approx(g.pressure_kPa.max(), rel=1e-12)
     assert s["contact_area_cm2"] == pytest.approx((g.pressure_kPa > 0).sum() * 25.0 / 100, rel=1e-12)
     assert s["contact_force_N"] == pytest.approx(g.pressure_kPa.sum() * 25e-3, rel=1e-12)
-    assert res["grid"].force_N.sum() == pytest.approx(s["contact_force_N"], rel=1e-12)
+    # the drawing grid samples the nearest measured sensor: about the same force and area, no doubled peaks
+    assert res["grid"].force_N.sum() == pytest.approx(s["contact_force_N"], rel=0.05)
+    assert res["grid"].contact_area_cm2 == pytest.approx(s["contact_area_cm2"], rel=0.05)
+    assert 0.9 * s["peak_pressure_kPa"] <= res["grid"].pressure_kPa.max() <= s["peak_pressure_kPa"]
     assert sum(r["share_pct"] for r in res["regions"].values()) == pytest.approx(100.0)
 
 
@@ -40,9 +43,12 @@ def test_the_footprint_is_found_heel_first_and_medial_side_up_in_any_orientation
     ref = {k: 100 * v / f.sum() for k, v in ref.items()}
     for angle, mirror, turned in ((0.0, False, False), (15.0, False, False), (200.0, False, True),
                                   (30.0, True, False)):
-        fp = mp.align(_read(tmp_path, phantom.footprint_grid(angle_deg=angle, mirror=mirror)))
+        g = _read(tmp_path, phantom.footprint_grid(angle_deg=angle, mirror=mirror))
+        fp = mp.align(g)
         assert fp.turned is turned and fp.mirrored is mirror, (angle, mirror)
-        res = mp.summarise(fp)
+        res = mp.summarise(fp, g)
+        centres = g.centres_mm()[g.pressure_kPa.ravel() > 0]
+        assert np.allclose(fp.to_plate(fp.s, fp.v_mm), centres)  # the mapping inverts
         for k in ref:
             assert res["regions"][k]["share_pct"] == pytest.approx(ref[k], abs=1.5), (angle, k)
         # the hallux blob is medial, the lateral-column contact lateral

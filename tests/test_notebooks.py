@@ -31,6 +31,10 @@ SUMMARY_KEYS = {
     "05_balanced_standing": {"peak_pressure_kPa", "mean_pressure_kPa", "contact_area_cm2", "contact_force_N",
                              "body_weight_N", "force_balance_error_pct", "rearfoot_share_pct", "midfoot_share_pct",
                              "forefoot_share_pct", "arch_index", "sensor_peak_pressure_kPa", "settled", "run_time_s"},
+    "06_validation": {"peak_pressure_kPa", "peak_pressure_kPa_band_low", "peak_pressure_kPa_band_high", "contact_area_cm2",
+                      "contact_area_cm2_band_low", "rearfoot_share_pct", "midfoot_share_pct", "forefoot_share_pct",
+                      "arch_index", "arch_index_band_high", "validation_table", "sensitivity_table", "convergence_table",
+                      "n_mesh_levels", "settle_time_s", "measured_available"},
     "04_fe_formulation": {"K_vs_skfem_rel_diff", "patch_test_max_error", "bar_rel_error", "csm_decay_max_deviation",
                           "block_force_balance_error_pct", "assembly_s", "factorisation_s", "solve_step_s", "solver"},
 }
@@ -74,6 +78,13 @@ def test_notebooks_run_on_ci_profile(patient, patient_id):
     st = summary(patient_id, "05_balanced_standing")  # issue 7's physics checks, on the ci profile
     assert st["force_balance_error_pct"] <= 0.5 and st["reaction_balance_error_pct"] <= 0.5
     assert st["kinetic_decays"] is True and st["contact_force_N"] == pytest.approx(st["body_weight_N"], rel=5e-3)
+    va = summary(patient_id, "06_validation")  # issue 7's validation chapter on the ci profile
+    assert va["n_mesh_levels"] == 3 and va["settled_by_t_end"] is True and va["max_numerical_factor_change_pct"] < 1
+    root = paths.ROOT / "build" / "ci"
+    table = (root / va["sensitivity_table"]).read_text().splitlines()
+    assert len(table) == 1 + 1 + va["n_sensitivity_runs"] and va["n_sensitivity_runs"] == 5  # ci: 3 factors
+    assert (root / va["convergence_table"]).is_file() and (root / va["validation_table"]).is_file()
+    assert va["measured_available"] is (patient_id == "phantom")
     s = summary(patient_id, "00_patient")
     assert s["n_bones"] == 28 and s["n_surfaces"] == 29
     if patient_id == "phantom":

@@ -99,3 +99,16 @@ def test_a_ramped_load_is_followed_quasi_statically_and_a_step_load_overshoots(b
     assert hist_step["contact_force_N"].max() > 1.2 * 40.0
     with pytest.raises(ValueError, match="ramp_s"):
         integrate.Model(ramp.nodes, ramp.K, ramp.C, ramp.M, ramp.constraints, ramp_s=-1.0)
+
+
+def test_softer_tissue_scales_its_modulus_and_the_papers_penalty_and_sinks_the_ground_further(block_foot):
+    mesh, tendons = block_foot
+    up = np.array([0, 0, 1.0])
+    base = standing.build(mesh, tendons, 40.0, up)
+    soft = standing.build(mesh, tendons, 40.0, up, standing.StandingParams(soft_tissue_stiffness_scale=0.5))
+    assert soft.materials["soft_tissue"].E_Pa == 0.5 * base.materials["soft_tissue"].E_Pa
+    assert soft.materials["bone"].E_Pa == base.materials["bone"].E_Pa
+    assert np.allclose(soft.model.contact.k_N_per_m, 0.5 * base.model.contact.k_N_per_m)
+    z0, z1 = (integrate.static_equilibrium(m.model).ground_z for m in (base, soft))
+    start = integrate.initial_state(base.model).ground_z
+    assert z1 - start > 1.5 * (z0 - start) > 0  # the ground moves up into a softer foot by about twice as much
