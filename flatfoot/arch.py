@@ -129,5 +129,25 @@ def classify(metrics: dict[str, float], table: pd.DataFrame | None = None) -> pd
         normal = r.normal_low <= value <= r.normal_high
         rows.append({"metric": name, "value": value, "unit": r.unit, "normal": f"{r.normal_low:g}–{r.normal_high:g}",
                      "flat": f"{'<' if r.flat_if == 'below' else '>'} {r.flat_threshold:g}",
-                     "reading": "flat" if flat else "normal" if normal else "outside normal, not flat", "source": r.source})
+                     "reading": "flat" if flat else "normal" if normal else "outside normal, not flat",
+                     "source": r.source})
     return pd.DataFrame(rows).set_index("metric")
+
+
+def loaded(bones: dict[str, trimesh.Trimesh], nodes_mm: np.ndarray, u_mm: np.ndarray,
+           tol_mm: float = 1e-6) -> dict[str, trimesh.Trimesh]:
+    """The bone surfaces moved by a displacement field of the volume mesh: every bone vertex is a mesh node
+    (TetGen's ``Y`` keeps the input surfaces' vertices), found within ``tol_mm``; a vertex with no node there is
+    an error naming its bone."""
+    from scipy.spatial import cKDTree  # noqa: PLC0415
+
+    tree = cKDTree(np.asarray(nodes_mm, float))
+    u = np.asarray(u_mm, float).reshape(-1, 3)
+    out = {}
+    for name, m in bones.items():
+        d, i = tree.query(m.vertices)
+        if d.max() > tol_mm:
+            raise ValueError(f"bone '{name}': vertex {int(np.argmax(d))} is {d.max():.3g} mm from the nearest mesh "
+                             "node; the bones and the volume mesh do not belong together")
+        out[name] = trimesh.Trimesh(m.vertices + u[i], m.faces, process=False)
+    return out

@@ -36,6 +36,10 @@ class StandingParams:
     t_end_s: float = 0.1  #: the paper's 0.1 s
     ramp_s: float = 0.05  #: tendon and ground forces rise smoothly over this time (our choice: the paper gives none)
     ground_mass_kg: float = 1.0  #: the block's mass (a numerical parameter: the paper gives none)
+    #: (group, factor) pairs: each group of ``data/anatomy/arch_stabilisers.csv`` gets its E times the factor
+    stabiliser_stiffness: tuple[tuple[str, float], ...] = ()
+    #: (tendon, factor) pairs: that tendon's force times the factor (e.g. a weak tibialis posterior)
+    tendon_force_scale: tuple[tuple[str, float], ...] = ()
 
 
 @dataclass
@@ -45,8 +49,9 @@ class StandingModel:
     tendon_forces_N: dict[str, float]
     plantar: np.ndarray  #: plantar (contact candidate) node ids
     plantar_area_mm2: np.ndarray
-    materials: dict[str, Material]
+    materials: dict[str, Material]  #: by stiffness group (:func:`stiffness_groups`)
     partial: assembly.PartialMatrices
+    groups: list[str]  #: stiffness group per region
 
 
 def build(mesh: VolumeMesh, tendons: dict[str, dict], body_weight_N: float, up: np.ndarray,
@@ -61,21 +66,32 @@ def build(mesh: VolumeMesh, tendons: dict[str, dict], body_weight_N: float, up: 
         raise ValueError(f"penalty must be 'paper' or 'area', got {p.penalty!r}")
     mats = {n: m.scaled(stiffness=p.soft_tissue_stiffness_scale if n == "soft_tissue" else 1.0,
                         viscosity=p.damping_scale) for n, m in load_materials().items()}
-    names = sorted(set(mesh.materials))
-    missing = [n for n in names if n not in mats]
+    missing = sorted(set(mesh.materials) - set(mats))
     if missing:
         raise ValueError(f"materials {missing} of the mesh are not in data/materials.csv")
-    code = np.array([names.index(m) for m in mesh.materials])[mesh.region]
+    group = stiffness_groups(mesh)  # per region: its material, or 'material@group' for an arch stabiliser
+    names = sorted(set(group))
+    code = np.array([names.index(g) for g in group])[mesh.region]
     nodes = mesh.nodes_m
     P = partial if partial is not None else assembly.assemble_partial(nodes, mesh.tets, code, names)
-    used = {n: mats[n] for n in names}
+    if P.names != names:
+        raise ValueError(f"the partial matrices are of the groups {P.names}, the mesh's are {names}")
+    scale = dict(p.stabiliser_stiffness)
+    unknown = sorted(set(scale) - {g.split("@")[1] for g in names if "@" in g})
+    if unknown:
+        raise ValueError(f"stabiliser groups {unknown} are not in this mesh (data/anatomy/arch_stabilisers.csv)")
+    used = {n: mats[n.split("@")[0]].scaled(stiffness=scale.get(n.split("@")[1], 1.0)) if "@" in n else mats[n]
+            for n in names}
     M = P.M(used) if p.consistent_mass else P.lumped_mass(used)
     fixed = mesh.node_sets["fixed"]
     cons = constraints.fixed_nodes(fixed, p.omega)
     forces = {}
     tendon_loads = []
+    pull = dict(p.tendon_force_scale)
+    if set(pull) - set(tendons):
+        raise ValueError(f"tendon_force_scale names {sorted(set(pull) - set(tendons))}, not tendons of this model")
     for name, t in tendons.items():
-        f = float(t["force_N"] or 0.0) * p.body_weight_share
+        f = float(t["force_N"] or 0.0) * p.body_weight_share * pull.get(name, 1.0)
         forces[name] = f
         tendon_loads.append(loads.TendonLoad(name, mesh.node_sets[f"tendon:{name}"], np.asarray(t["direction"]), f))
     f_ext = loads.tendon_load_vector(len(nodes), tendon_loads)
@@ -89,7 +105,20 @@ def build(mesh: VolumeMesh, tendons: dict[str, dict], body_weight_N: float, up: 
     weight = body_weight_N * p.body_weight_share
     ground = contact.Ground(force_N=weight, mass_kg=p.ground_mass_kg, normal=np.asarray(up, float))
     model = integrate.Model(nodes, P.K_ela(used), P.K_vis(used), M, cons, f_ext, pc, ground, ramp_s=p.ramp_s)
-    return StandingModel(model, weight, forces, plantar, area, used, P)
+    return StandingModel(model, weight, forces, plantar, area, used, P, group)
+
+
+def stiffness_groups(mesh: VolumeMesh, path=None) -> list[str]:
+    """Per region of ``mesh``: its material name, or ``<material>@<group>`` for a structure listed in
+    ``data/anatomy/arch_stabilisers.csv``, so that each group has partial matrices of its own and its stiffness
+    can be scaled by re-weighting them (eq. 1) without assembling again."""
+    import csv  # noqa: PLC0415
+
+    from . import paths  # noqa: PLC0415
+
+    with open(path or paths.DATA / "anatomy" / "arch_stabilisers.csv", newline="") as fh:
+        of = {r["structure"]: r["group"] for r in csv.DictReader(fh)}
+    return [f"{m}@{of[r]}" if r in of else m for r, m in zip(mesh.regions, mesh.materials)]
 
 
 def checks(sm: StandingModel, state: integrate.State, history: integrate.History | None = None) -> dict:
@@ -172,8 +201,8 @@ def element_stress(sm: StandingModel, mesh: VolumeMesh, u: np.ndarray) -> dict[s
     U = u.reshape(-1, 3)[mesh.tets]  # (ne, 4, 3)
     grad = np.einsum("eai,eaj->eij", U, G)  # ∂u_i/∂x_j
     eps = 0.5 * (grad + grad.transpose(0, 2, 1))
-    lam = np.array([sm.materials[m].lam for m in mesh.materials])[mesh.region]  # per region, then per tet
-    mu = np.array([sm.materials[m].mu for m in mesh.materials])[mesh.region]
+    lam = np.array([sm.materials[g].lam for g in sm.groups])[mesh.region]  # per region, then per tet
+    mu = np.array([sm.materials[g].mu for g in sm.groups])[mesh.region]
     tr = np.trace(eps, axis1=1, axis2=2)
     sigma = lam[:, None, None] * tr[:, None, None] * np.eye(3) + 2 * mu[:, None, None] * eps
     dev = sigma - np.trace(sigma, axis1=1, axis2=2)[:, None, None] * np.eye(3) / 3

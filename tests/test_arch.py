@@ -81,3 +81,16 @@ def test_classify_reads_each_metric_against_its_sourced_range():
     assert list(out.reading) == ["flat", "normal", "outside normal, not flat", "flat"]
     with pytest.raises(KeyError, match="navicular"):
         arch.arch_metrics({"talus": trimesh.creation.box()}, AXES)
+
+
+def test_loaded_bones_move_with_the_mesh_nodes_they_sit_on():
+    bones = _foot()
+    nodes = np.vstack([m.vertices for m in bones.values()] + [np.random.default_rng(0).normal(size=(50, 3)) * 100])
+    lift = np.zeros_like(nodes)
+    lift[:, 2] = 5.0  # every node 5 mm up: heights grow by 5, angles stay
+    moved = arch.loaded(bones, nodes, lift)
+    a, b = arch.arch_metrics(bones, AXES), arch.arch_metrics(moved, AXES)
+    assert b["navicular_height_mm"] == pytest.approx(a["navicular_height_mm"] + 5.0)
+    assert b["calcaneal_pitch_deg"] == pytest.approx(a["calcaneal_pitch_deg"])
+    with pytest.raises(ValueError, match="bone 'talus'"):
+        arch.loaded({"talus": bones["talus"]}, nodes[len(bones["talus"].vertices):], lift)

@@ -112,3 +112,37 @@ def test_softer_tissue_scales_its_modulus_and_the_papers_penalty_and_sinks_the_g
     z0, z1 = (integrate.static_equilibrium(m.model).ground_z for m in (base, soft))
     start = integrate.initial_state(base.model).ground_z
     assert z1 - start > 1.5 * (z0 - start) > 0  # the ground moves up into a softer foot by about twice as much
+
+
+def test_an_attenuated_arch_stabiliser_is_reweighted_not_reassembled_and_a_tendon_can_be_weakened():
+    """A 'long plantar ligament' block under the tibia block: scaling its group's stiffness (issue 8 §2) must
+    equal scaling its material's E in the stiffness matrix, from the same partial matrices."""
+    skin = _grid_box([-20, -20, -20], [20, 20, 20], 4.0)
+    tibia = _grid_box([-8, -8, 0], [8, 8, 20], 4.0)
+    band = _grid_box([-8, -8, -12], [8, 8, -4], 4.0)
+    plc = volume.build_plc(skin, {"tibia": tibia}, {"long_plantar_cuboid": ("ligament", band)})
+    mesh, _ = volume.tetrahedralize(plc, volume.MeshParams(radius_edge=1.6, min_dihedral_deg=10.0))
+    low = np.flatnonzero(np.isclose(tibia.vertices[:, 2], 0.0))[:2]
+    volume.node_sets(mesh, plc, np.array([0, 0, 20.0]), np.array([0, 0, 1.0]), np.array([0, 0, 1.0]),
+                     {"tibia": low}, volume.NodeSetParams(plantar_max_height_mm=1.0))
+    mesh.node_sets["tendon:pull"] = mesh.node_sets.pop("tendon:tibia")
+    tendons = {"pull": {"force_N": 6.0, "direction": [0.0, 0.0, 1.0]}}
+    up = np.array([0, 0, 1.0])
+    assert "ligament@long_plantar" in standing.stiffness_groups(mesh)
+    base = standing.build(mesh, tendons, 40.0, up)
+    weak = standing.build(mesh, tendons, 40.0, up, standing.StandingParams(
+        stabiliser_stiffness=(("long_plantar", 0.25),), tendon_force_scale=(("pull", 0.5),)), partial=base.partial)
+    assert weak.partial is base.partial
+    lig = base.materials["ligament@long_plantar"]
+    P = base.partial
+    dK = (base.model.K - weak.model.K).tocsr()
+    expected = 0.75 * (lig.lam * P.pattern.matrix(P.J_lambda["ligament@long_plantar"])
+                       + lig.mu * P.pattern.matrix(P.J_mu["ligament@long_plantar"]))
+    assert abs(dK - expected).max() <= 1e-9 * abs(base.model.K).max()
+    assert weak.tendon_forces_N["pull"] == 3.0 and np.isclose(weak.model.f_ext.sum(), 3.0)
+    st0, st1 = (integrate.static_equilibrium(m.model) for m in (base, weak))
+    assert st0.contact_f.sum() == pytest.approx(40.0) and st1.contact_f.sum() == pytest.approx(40.0)
+    with pytest.raises(ValueError, match="spring_ligament"):
+        standing.build(mesh, tendons, 40.0, up, standing.StandingParams(stabiliser_stiffness=(("spring_ligament", 0.5),)))
+    with pytest.raises(ValueError, match="tibialis_posterior"):
+        standing.build(mesh, tendons, 40.0, up, standing.StandingParams(tendon_force_scale=(("tibialis_posterior", 0.5),)))
