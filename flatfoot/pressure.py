@@ -145,14 +145,48 @@ class SensorGrid:
         return float((self.force_N > 0).sum() * self.pitch_mm ** 2 / 100)
 
 
-def sensor_grid(u_mm: np.ndarray, v_mm: np.ndarray, force_N: np.ndarray, pitch_mm: float = 5.0) -> SensorGrid:
-    """Sum the nodal forces into square sensors of side ``pitch_mm`` (Emed-M: 4 sensors/cm², 5 mm), aligned with the
-    foot axis (``u`` along it from the heel, ``v`` medial, mm); each sensor reads its force over its area. The total
-    force is kept exactly."""
+def _overlaps(x: np.ndarray, half: np.ndarray, edges: np.ndarray, width: int):
+    """For intervals [x − half, x + half] on a grid of ``edges``: the first bin each interval touches and, for the
+    next ``width`` bins, the length of the interval inside each (one row per interval)."""
+    first = np.clip(np.searchsorted(edges, x - half, side="right") - 1, 0, len(edges) - 2)
+    k = first[:, None] + np.arange(width)
+    lo = edges[np.clip(k, 0, len(edges) - 1)]
+    hi = edges[np.clip(k + 1, 0, len(edges) - 1)]
+    inside = np.clip(np.minimum(hi, (x + half)[:, None]) - np.maximum(lo, (x - half)[:, None]), 0.0, None)
+    return k, np.where(k < len(edges) - 1, inside, 0.0)
+
+
+def sensor_grid(u_mm: np.ndarray, v_mm: np.ndarray, force_N: np.ndarray, pitch_mm: float = 5.0,
+                area_mm2: np.ndarray | None = None) -> SensorGrid:
+    """The forces on square sensors of side ``pitch_mm`` (Emed-M: 4 sensors/cm², 5 mm), aligned with the foot axis
+    (``u`` along it from the heel, ``v`` medial, mm); each sensor reads its force over its area. With
+    ``area_mm2`` (the nodes' tributary areas) each node's force is spread evenly over a square of its area centred
+    on it, as the pressure it stands for would be, and shared among the sensors that square overlaps; without,
+    each force goes to the sensor under its node, which is right only for nodes much denser than the sensors. The
+    total force is kept exactly either way."""
     u_mm, v_mm, force_N = (np.asarray(x, float) for x in (u_mm, v_mm, force_N))
     if pitch_mm <= 0:
         raise ValueError(f"sensor pitch must be positive, got {pitch_mm} mm")
-    ue = np.arange(np.floor(u_mm.min() / pitch_mm), np.ceil(u_mm.max() / pitch_mm) + 1.5) * pitch_mm
-    ve = np.arange(np.floor(v_mm.min() / pitch_mm), np.ceil(v_mm.max() / pitch_mm) + 1.5) * pitch_mm
-    F, _, _ = np.histogram2d(u_mm, v_mm, bins=[ue, ve], weights=force_N)
+    half = np.zeros_like(u_mm) if area_mm2 is None else 0.5 * np.sqrt(np.asarray(area_mm2, float))
+    lo_u, hi_u = (u_mm - half).min(), (u_mm + half).max()
+    lo_v, hi_v = (v_mm - half).min(), (v_mm + half).max()
+    ue = np.arange(np.floor(lo_u / pitch_mm), np.ceil(hi_u / pitch_mm) + 1.5) * pitch_mm
+    ve = np.arange(np.floor(lo_v / pitch_mm), np.ceil(hi_v / pitch_mm) + 1.5) * pitch_mm
+    if area_mm2 is None:
+        F, _, _ = np.histogram2d(u_mm, v_mm, bins=[ue, ve], weights=force_N)
+    else:
+        width = int(np.ceil(2 * half.max() / pitch_mm)) + 2
+        ku, lu = _overlaps(u_mm, half, ue, width)
+        kv, lv = _overlaps(v_mm, half, ve, width)
+        share = lu[:, :, None] * lv[:, None, :]  # (n, width, width) overlap areas
+        total = share.sum(axis=(1, 2))
+        point = total <= 0  # a node without area: all of its force under it
+        share[point] = 0.0
+        share[point, 0, 0] = 1.0
+        w = share / share.sum(axis=(1, 2))[:, None, None] * force_N[:, None, None]
+        F = np.zeros((len(ue) - 1, len(ve) - 1))
+        iu = np.broadcast_to(ku[:, :, None], w.shape)
+        iv = np.broadcast_to(kv[:, None, :], w.shape)
+        ok = (iu < F.shape[0]) & (iv < F.shape[1]) & (w != 0)
+        np.add.at(F, (iu[ok], iv[ok]), w[ok])
     return SensorGrid(pitch_mm, ve, ue, F, F / (pitch_mm ** 2 * 1e-6) * 1e-3)

@@ -155,7 +155,7 @@ def plantar_result(sm: StandingModel, state: integrate.State, axes_long: np.ndar
     regions = pressure.region_loads(s, f, sm.plantar_area_mm2)
     on = f > 0
     ai = pressure.arch_index(s[on], sm.plantar_area_mm2[on]) if on.any() else float("nan")
-    grid = pressure.sensor_grid(s * axis.length_mm, v, f, sensor_pitch_mm)
+    grid = pressure.sensor_grid(s * axis.length_mm, v, f, sensor_pitch_mm, sm.plantar_area_mm2)
     return {"p_kPa": pressure.nodal_pressure_kPa(f, sm.plantar_area_mm2), "s": s, "v_mm": v, "axis": axis,
             "summary": summ, "regions": regions, "arch_index": ai, "grid": grid}
 

@@ -21,7 +21,7 @@ from .standing import StandingParams
 
 #: The figures every study reports, in this order.
 METRICS = ("peak_pressure_kPa", "sensor_peak_pressure_kPa", "contact_area_cm2", "rearfoot_share_pct",
-           "midfoot_share_pct", "forefoot_share_pct", "arch_index")
+           "midfoot_share_pct", "forefoot_share_pct", "toes_share_pct", "arch_index")
 
 
 def load_targets(path: str | Path | None = None) -> pd.DataFrame:

@@ -15,7 +15,8 @@ from . import atomic  # noqa: E402
 
 LABELS = {"peak_pressure_kPa": "peak nodal pressure", "sensor_peak_pressure_kPa": "peak sensor pressure",
           "contact_area_cm2": "contact area", "rearfoot_share_pct": "rearfoot share",
-          "midfoot_share_pct": "midfoot share", "forefoot_share_pct": "forefoot share", "arch_index": "arch index"}
+          "midfoot_share_pct": "midfoot share", "forefoot_share_pct": "forefoot share", "toes_share_pct": "toes share",
+          "arch_index": "arch index"}
 
 
 def tornado(change: pd.DataFrame, metrics: tuple[str, ...], path: str | Path, title: str | None = None) -> Path:
@@ -47,6 +48,7 @@ def tornado(change: pd.DataFrame, metrics: tuple[str, ...], path: str | Path, ti
         ax.tick_params(labelsize=7)
         ax.set_xlim(-1.35 * span, 1.35 * span)
     axes[0].set_yticks(range(len(order)), order)
+    axes[0].set_ylim(-0.7, len(order) - 0.3)
     if title:
         fig.text(0.01, 0.005, title, fontsize=5)
     fig.tight_layout()

@@ -102,3 +102,21 @@ def test_foot_axis_runs_heel_to_toe_on_a_rotated_sole():
     assert np.isclose(axis.length_mm, 250.0)
     assert np.allclose(np.sort(axis.s(pts))[[0, -1]], [0.0, 1.0])
     assert np.allclose(axis.v(pts) - axis.v(pts).mean(), v - v.mean())
+
+
+def test_nodes_coarser_than_the_sensors_spread_their_force_over_their_tributary_squares():
+    """10 mm nodes under 5 mm sensors: binned at the nodes, a uniform 80 kPa reads 320 kPa in one sensor in four
+    and 0 in the others; spread over each node's tributary square every interior sensor reads 80 kPa."""
+    u, v, area = _sole(length=100.0, width=40.0, h=10.0)
+    force = 80.0 * 1e3 * area * 1e-6
+    binned = pressure.sensor_grid(u + 0.1, v + 0.1, force, pitch_mm=5.0)
+    spread = pressure.sensor_grid(u, v, force, pitch_mm=5.0, area_mm2=area)
+    assert binned.pressure_kPa.max() == pytest.approx(320.0)
+    assert np.isclose(spread.force_N.sum(), force.sum()) and spread.pressure_kPa.max() == pytest.approx(80.0)
+    cu = 0.5 * (spread.u_edges_mm[1:] + spread.u_edges_mm[:-1])
+    cv = 0.5 * (spread.v_edges_mm[1:] + spread.v_edges_mm[:-1])
+    inner = ((cu > 5) & (cu < 95))[:, None] & ((cv > -15) & (cv < 15))[None, :]  # a sensor in from the edge
+    assert inner.sum() == 18 * 6 and np.allclose(spread.pressure_kPa[inner], 80.0)
+    assert 40.0 <= spread.contact_area_cm2 <= 11 * 5 * 1.0  # the 100 × 40 mm sole and at most one sensor ring
+    point = pressure.sensor_grid(np.array([2.0]), np.array([2.0]), np.array([1.0]), 5.0, np.array([0.0]))
+    assert point.force_N.sum() == 1.0 and (point.force_N > 0).sum() == 1

@@ -14,7 +14,7 @@ from flatfoot import standing, validation
 def test_the_targets_have_sources_and_bands_and_compare_reports_the_distance_from_the_band():
     t = validation.load_targets()
     assert t.source.str.len().min() > 10 and (t.low <= t.high).all()
-    assert set(t.key) <= set(validation.METRICS) | {"toes_share_pct"}
+    assert set(t.key) <= set(validation.METRICS)
     rows = validation.compare({"peak_pressure_kPa": 200.0, "sensor_peak_pressure_kPa": 100.0,
                                "rearfoot_share_pct": 60.0, "midfoot_share_pct": 4.0, "forefoot_share_pct": 28.0,
                                "toes_share_pct": 8.0, "arch_index": 0.3, "contact_area_cm2": 120.0}, t)
