@@ -127,8 +127,7 @@ def standing_rows(profile: str, patient_id: str = "bodyparts3d_right_foot") -> l
     _, tendons = connective.load_saved(runs / "02_connective_tissue")
     mesh = volume_io.load(runs / "03_volume_mesh")
     axes = frame.plantar_frame(bones)
-    body_weight = json.loads((runs / "05_balanced_standing" / "summary.json").read_text())["body_weight_N"] \
-        if (runs / "05_balanced_standing" / "summary.json").is_file() else 608.0
+    body_weight = load_patient(paths.DATA / "patients" / patient_id).subject.body_weight_N
     p = standing.StandingParams(dt_s=prof["dt_s"], t_end_s=prof["t_end_s"], ramp_s=prof.get("ramp_s", 0.05))
     t0 = time.perf_counter()
     sm = standing.build(mesh, tendons, body_weight, axes.up, p)

@@ -10,12 +10,13 @@ SI inside (m, N, kg, s); pressures in kPa.
 
 from __future__ import annotations
 
+import csv
 import time
 from dataclasses import dataclass
 
 import numpy as np
 
-from . import assembly, constraints, contact, integrate, loads, pressure
+from . import assembly, constraints, contact, integrate, loads, paths, pressure
 from .materials import Material, load_materials
 from .volume import VolumeMesh
 
@@ -112,10 +113,6 @@ def stiffness_groups(mesh: VolumeMesh, path=None) -> list[str]:
     """Per region of ``mesh``: its material name, or ``<material>@<group>`` for a structure listed in
     ``data/anatomy/arch_stabilisers.csv``, so that each group has partial matrices of its own and its stiffness
     can be scaled by re-weighting them (eq. 1) without assembling again."""
-    import csv  # noqa: PLC0415
-
-    from . import paths  # noqa: PLC0415
-
     with open(path or paths.DATA / "anatomy" / "arch_stabilisers.csv", newline="") as fh:
         of = {r["structure"]: r["group"] for r in csv.DictReader(fh)}
     return [f"{m}@{of[r]}" if r in of else m for r, m in zip(mesh.regions, mesh.materials)]
