@@ -8,3 +8,4 @@ chapters:
   - file: executed/04_fe_formulation
   - file: executed/05_balanced_standing
   - file: executed/06_validation
+  - file: executed/07_surgical_planning

@@ -113,6 +113,16 @@ def region_loads(s: np.ndarray, force_N: np.ndarray, area_mm2: np.ndarray,
     return out
 
 
+def medial_share(s: np.ndarray, v_mm: np.ndarray, force_N: np.ndarray, region: str = "forefoot",
+                 masks: list[tuple[str, float, float]] | None = None) -> float:
+    """The share (% of the whole contact force) carried in ``region`` medial of the foot axis (v > 0): e.g. the
+    medial forefoot, which flat feet load more (literature.md §4.1)."""
+    force_N = np.asarray(force_N, float)
+    total = force_N.sum()
+    sel = (region_of(s, masks) == region) & (np.asarray(v_mm) > 0)
+    return float(100 * force_N[sel].sum() / total) if total > 0 else 0.0
+
+
 def arch_index(s: np.ndarray, area_mm2: np.ndarray, toes_from: float | None = None) -> float:
     """Cavanagh & Rodgers' arch index of a contact footprint: with the toes left out (``s`` ≥ ``toes_from``, default
     the start of the ``toes`` mask), the footprint's length is cut into thirds and AI = area of the middle third /

@@ -153,8 +153,15 @@ def plantar_result(sm: StandingModel, state: integrate.State, axes_long: np.ndar
     on = f > 0
     ai = pressure.arch_index(s[on], sm.plantar_area_mm2[on]) if on.any() else float("nan")
     grid = pressure.sensor_grid(s * axis.length_mm, v, f, sensor_pitch_mm, sm.plantar_area_mm2)
-    return {"p_kPa": pressure.nodal_pressure_kPa(f, sm.plantar_area_mm2), "s": s, "v_mm": v, "axis": axis,
-            "summary": summ, "regions": regions, "arch_index": ai, "grid": grid}
+    return {"p_kPa": pressure.nodal_pressure_kPa(f, sm.plantar_area_mm2), "force_N": f, "s": s, "v_mm": v,
+            "axis": axis, "summary": summ, "regions": regions, "arch_index": ai, "grid": grid,
+            "medial_forefoot_share_pct": pressure.medial_share(s, v, f, "forefoot")}
+
+
+def ground_height_mm(sm: StandingModel, state: integrate.State, origin_mm: np.ndarray) -> float:
+    """Height of the ground's surface in ``state`` above the point ``origin_mm`` (e.g. the foot frame's origin),
+    along the ground normal (mm); at rest the ground touches the lowest plantar node."""
+    return float(state.ground_z * 1e3 - np.asarray(origin_mm, float) @ sm.model.ground.normal)
 
 
 def key_figures(c: dict, res: dict) -> dict:

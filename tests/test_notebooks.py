@@ -31,10 +31,16 @@ SUMMARY_KEYS = {
     "05_balanced_standing": {"peak_pressure_kPa", "mean_pressure_kPa", "contact_area_cm2", "contact_force_N",
                              "body_weight_N", "force_balance_error_pct", "rearfoot_share_pct", "midfoot_share_pct",
                              "forefoot_share_pct", "arch_index", "sensor_peak_pressure_kPa", "settled", "run_time_s"},
-    "06_validation": {"peak_pressure_kPa", "peak_pressure_kPa_band_low", "peak_pressure_kPa_band_high", "contact_area_cm2",
-                      "contact_area_cm2_band_low", "rearfoot_share_pct", "midfoot_share_pct", "forefoot_share_pct",
-                      "arch_index", "arch_index_band_high", "validation_table", "sensitivity_table", "convergence_table",
-                      "n_mesh_levels", "settle_time_s", "measured_available"},
+    "06_validation": {
+        "peak_pressure_kPa", "peak_pressure_kPa_band_low", "peak_pressure_kPa_band_high", "contact_area_cm2",
+        "contact_area_cm2_band_low", "rearfoot_share_pct", "midfoot_share_pct", "forefoot_share_pct", "arch_index",
+        "arch_index_band_high", "validation_table", "sensitivity_table", "convergence_table", "n_mesh_levels",
+        "settle_time_s", "measured_available"},
+    "07_surgical_planning": {
+        "navicular_height_mm_unloaded", "mearys_angle_deg_unloaded", "calcaneal_pitch_deg_unloaded",
+        "navicular_height_mm_standing", "flatfoot_navicular_height_mm_standing", "navicular_drop_mm",
+        "flatfoot_navicular_drop_mm", "midfoot_contact_area_cm2", "flatfoot_midfoot_contact_area_cm2",
+        "flatfoot_arch_index", "flatfoot_medial_forefoot_share_pct", "operations_built"},
     "04_fe_formulation": {"K_vs_skfem_rel_diff", "patch_test_max_error", "bar_rel_error", "csm_decay_max_deviation",
                           "block_force_balance_error_pct", "assembly_s", "factorisation_s", "solve_step_s", "solver"},
 }
@@ -85,6 +91,9 @@ def test_notebooks_run_on_ci_profile(patient, patient_id):
     assert len(table) == 1 + 1 + va["n_sensitivity_runs"] and va["n_sensitivity_runs"] == 5  # ci: 3 factors
     assert (root / va["convergence_table"]).is_file() and (root / va["validation_table"]).is_file()
     assert va["measured_available"] is (patient_id == "phantom")
+    sp = summary(patient_id, "07_surgical_planning")  # the PTT flatfoot keeps issue 7's physics checks
+    assert sp["flatfoot_force_balance_error_pct"] <= 0.5 and sp["flatfoot_reaction_balance_error_pct"] <= 0.5
+    assert sp["flatfoot_kinetic_decays"] is True and sp["n_stabiliser_groups"] >= 4
     s = summary(patient_id, "00_patient")
     assert s["n_bones"] == 28 and s["n_surfaces"] == 29
     if patient_id == "phantom":

@@ -120,3 +120,12 @@ def test_nodes_coarser_than_the_sensors_spread_their_force_over_their_tributary_
     assert 40.0 <= spread.contact_area_cm2 <= 11 * 5 * 1.0  # the 100 × 40 mm sole and at most one sensor ring
     point = pressure.sensor_grid(np.array([2.0]), np.array([2.0]), np.array([1.0]), 5.0, np.array([0.0]))
     assert point.force_N.sum() == 1.0 and (point.force_N > 0).sum() == 1
+
+
+def test_the_medial_forefoot_share_counts_only_forefoot_load_medial_of_the_axis():
+    s = np.array([0.1, 0.6, 0.6, 0.7, 0.9])
+    v = np.array([5.0, 10.0, -10.0, 3.0, 8.0])
+    f = np.array([50.0, 20.0, 10.0, 10.0, 10.0])
+    assert pressure.medial_share(s, v, f) == pytest.approx(30.0)  # 20 + 10 of 100 N
+    assert pressure.medial_share(s, v, f, "rearfoot") == pytest.approx(50.0)
+    assert pressure.medial_share(s, v, np.zeros(5)) == 0.0

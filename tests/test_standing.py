@@ -36,6 +36,9 @@ def test_static_standing_balances_body_weight_and_the_shank_reaction(block_foot,
     assert c["reaction_normal_N"] == pytest.approx(-(40.0 + 6.0 * 0.8), rel=1e-9)  # the shank holds both
     res = standing.plantar_result(sm, st, np.array([1.0, 0, 0]))
     assert res["summary"]["contact_force_N"] == pytest.approx(40.0, rel=1e-9)
+    rest = integrate.initial_state(sm.model)
+    assert standing.ground_height_mm(sm, rest, np.array([5.0, 5.0, 1.0])) == pytest.approx(-21.0)  # the sole
+    assert standing.ground_height_mm(sm, st, np.zeros(3)) > -20.0  # pushed up into the foot
     assert res["summary"]["mean_pressure_kPa"] == pytest.approx(40.0 / (res["summary"]["contact_area_cm2"] * 1e-4)
                                                                 / 1e3, rel=1e-12)
     assert np.isclose(res["grid"].force_N.sum(), 40.0)
