@@ -70,13 +70,37 @@ def _samples(meshes, lo, hi, step):
         cKDTree(np.vstack(vx)), np.vstack(vn)
 
 
-def _signed(samples, P, cap):
-    """Distance to the nearest surface (≥ cap where it is farther) and whether P lies outside it."""
+def _near_query(tree, P, cap, dims):
+    """``tree.query(P, distance_upper_bound=cap)`` for grid points P (C order, shape ``dims``), exactly, with the
+    far ones screened out first: every second point along each axis is queried with the bound cap + h√3 (h: the
+    spacing), and a point whose screening point (the one at its even-rounded index, at most h√3 away) found
+    nothing within that bound has nothing within cap (triangle inequality), so it is not queried again."""
+    n = len(P)
+    d, i = np.full(n, np.inf), np.full(n, len(tree.data), dtype=np.int64)
+    idx = np.arange(n).reshape(dims)
+    if min(dims) < 3:
+        return tree.query(P, distance_upper_bound=cap, workers=-1)
+    h = float(np.linalg.norm(P[idx[1, 0, 0]] - P[idx[0, 0, 0]]))
+    screen = idx[::2, ::2, ::2]
+    ds, _ = tree.query(P[screen.ravel()], distance_upper_bound=cap + h * np.sqrt(3.0), workers=-1)
+    hit = np.isfinite(ds).reshape(screen.shape)
+    ijk = np.indices(dims).reshape(3, -1)
+    maybe = np.flatnonzero(hit[ijk[0] // 2, ijk[1] // 2, ijk[2] // 2])
+    if len(maybe):
+        d[maybe], i[maybe] = tree.query(P[maybe], distance_upper_bound=cap, workers=-1)
+    return d, i
+
+
+def _signed(samples, P, cap, dims=None):
+    """Distance to the nearest surface (≥ cap where it is farther) and whether P lies outside it (``dims``: P is
+    a grid of that shape, which lets far points be screened out cheaply, with the same result)."""
     if samples is None:
         return np.full(len(P), np.inf), np.ones(len(P), dtype=bool)
     fine, fine_n, coarse, coarse_n = samples
     if fine is None:
         d, i = np.full(len(P), np.inf), np.zeros(len(P), dtype=int)
+    elif dims is not None:
+        d, i = _near_query(fine, P, cap, dims)
     else:
         d, i = fine.query(P, distance_upper_bound=cap, workers=-1)
     near = np.isfinite(d)
@@ -178,8 +202,8 @@ def _free_grid(anchors: np.ndarray, radius: float, obstacles, skin, params: Rout
     dims = np.ceil((hi_g - lo_g) / h).astype(int) + 1
     P = levelset.grid_points(lo_g, h, dims).reshape(-1, 3) @ R
     lo, hi = P.min(0), P.max(0)
-    d_obs, out_obs = _signed(_samples(obstacles.meshes.values(), lo, hi, h / 2), P, keep_out + 2 * h)
-    d_skin, out_skin = _signed(_samples([skin], lo, hi, h / 2), P, keep_in + 2 * h)
+    d_obs, out_obs = _signed(_samples(obstacles.meshes.values(), lo, hi, h / 2), P, keep_out + 2 * h, tuple(dims))
+    d_skin, out_skin = _signed(_samples([skin], lo, hi, h / 2), P, keep_in + 2 * h, tuple(dims))
     free = out_obs & (d_obs >= keep_out) & ~out_skin & (d_skin >= keep_in)
     if allowed is not None:
         free &= allowed(P)

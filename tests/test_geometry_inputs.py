@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import time
 
 import numpy as np
 import pytest
@@ -14,16 +13,15 @@ from flatfoot import frame, inventory, proximity
 from flatfoot.phantom import write_phantom
 
 
-def test_phantom_is_fast_and_byte_identical(tmp_path):
-    t0 = time.perf_counter()
+def test_phantom_is_byte_identical(tmp_path):
+    """Its time is a benchmark row (``make bench``), not a test."""
     a = write_phantom(tmp_path / "a")
-    elapsed = time.perf_counter() - t0
     b = write_phantom(tmp_path / "b")
     files = sorted(p.relative_to(a) for p in a.rglob("*") if p.is_file())
-    assert len(files) == len(canon.CANONICAL_BONES) + 2
+    assert len(files) == len(canon.CANONICAL_BONES) + 3  # + patient.toml, the skin, the synthetic platform file
+    assert {"patient.toml", "skin/skin.stl", "pressure/platform.csv"} <= {str(f) for f in files}
     for f in files:
         assert (a / f).read_bytes() == (b / f).read_bytes(), f
-    assert elapsed < 30.0
 
 
 def test_phantom_is_a_clean_foot(phantom):

@@ -80,7 +80,7 @@ def test_notebooks_run_on_ci_profile(patient, patient_id):
     assert vm["n_inverted_tets"] == 0 and vm["n_degenerate_tets"] == 0 and vm["n_duplicate_nodes"] == 0
     assert vm["max_region_components"] == 1
     assert vm["max_region_volume_error_pct"] <= 1.0 and vm["n_ligaments_not_on_their_bones"] == 0
-    assert vm["n_fixed_nodes"] > 0 and vm["n_plantar_nodes"] > 0 and vm["meshing_time_s"] < 60
+    assert vm["n_fixed_nodes"] > 0 and vm["n_plantar_nodes"] > 0
     st = summary(patient_id, "05_balanced_standing")  # issue 7's physics checks, on the ci profile
     assert st["force_balance_error_pct"] <= 0.5 and st["reaction_balance_error_pct"] <= 0.5
     assert st["kinetic_decays"] is True and st["contact_force_N"] == pytest.approx(st["body_weight_N"], rel=5e-3)
