@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import trimesh
-from scipy.spatial import ConvexHull
+from scipy.spatial import ConvexHull, cKDTree
 
 from . import paths
 from .frame import FootAxes
@@ -139,8 +139,6 @@ def loaded(bones: dict[str, trimesh.Trimesh], nodes_mm: np.ndarray, u_mm: np.nda
     """The bone surfaces moved by a displacement field of the volume mesh: every bone vertex is a mesh node
     (TetGen's ``Y`` keeps the input surfaces' vertices), found within ``tol_mm``; a vertex with no node there is
     an error naming its bone."""
-    from scipy.spatial import cKDTree  # noqa: PLC0415
-
     tree = cKDTree(np.asarray(nodes_mm, float))
     u = np.asarray(u_mm, float).reshape(-1, 3)
     out = {}

@@ -17,6 +17,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import yaml
 
 from . import inventory, paths
 from .patient import load_patient
@@ -108,8 +109,6 @@ def _timed(label: str, fn, rows: list, target: str = ""):
 
 
 def _profile(profile: str) -> dict:
-    import yaml  # noqa: PLC0415
-
     return yaml.safe_load((paths.ROOT / "params" / f"{profile}.yaml").read_text())
 
 

@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from . import pressure
+from .atomic import write_text
 
 _UNITS_TO_KPA = {"kpa": 1.0, "n/cm2": 10.0, "n/cm²": 10.0, "mpa": 1000.0}
 
@@ -113,8 +114,6 @@ def read_grid(path: str | Path) -> MeasuredGrid:
 
 def write_grid(path: str | Path, pressure_kPa: np.ndarray, pitch_mm: float, **meta) -> Path:
     """Write a grid in the format :func:`read_grid` reads (square sensors, kPa), atomically."""
-    from .atomic import write_text  # noqa: PLC0415
-
     head = [f"# sensor_pitch_mm = {pitch_mm:g}", "# units = kPa"] + [f"# {k} = {v}" for k, v in meta.items()]
     body = [",".join(f"{x:.6g}" for x in row) for row in np.asarray(pressure_kPa, float)]
     return write_text(path, "\n".join(head + body) + "\n")

@@ -63,6 +63,7 @@ class Factor:
     parameter: str
     values: tuple
     note: str = ""
+    kind: str = "physical"  #: "physical" (what the answer should depend on) or "numerical" (how it is computed)
 
 
 def _typed(parameter: str, text: str):
@@ -79,8 +80,8 @@ def _typed(parameter: str, text: str):
 
 
 def load_factors(path: str | Path | None = None) -> list[Factor]:
-    """The factors of ``data/sensitivity_factors.csv`` (columns factor, parameter, low, high, note; high may be
-    empty for a factor with one alternative)."""
+    """The factors of ``data/sensitivity_factors.csv`` (columns factor, kind, parameter, low, high, note; high may
+    be empty for a factor with one alternative)."""
     path = Path(path or paths.DATA / "sensitivity_factors.csv")
     t = pd.read_csv(path, dtype=str, keep_default_na=False)
     out = []
@@ -88,7 +89,9 @@ def load_factors(path: str | Path | None = None) -> list[Factor]:
         values = tuple(_typed(r.parameter, v) for v in (r.low, r.high) if v.strip())
         if not values:
             raise ValueError(f"{path}: factor '{r.factor}' has no value to try")
-        out.append(Factor(r.factor, r.parameter, values, r.note))
+        if r.kind not in ("physical", "numerical"):
+            raise ValueError(f"{path}: factor '{r.factor}': kind must be 'physical' or 'numerical', got {r.kind!r}")
+        out.append(Factor(r.factor, r.parameter, values, r.note, r.kind))
     return out
 
 
@@ -117,6 +120,17 @@ def relative_change(table: pd.DataFrame, metrics=METRICS) -> pd.DataFrame:
         b = float(base[m])
         out[m] = (table[m] - b) / abs(b) * 100 if b else table[m] - b
     return out
+
+
+def settle_time(t_s: np.ndarray, contact_N: np.ndarray, weight_N: float, tol: float = 0.01) -> float:
+    """The first recorded time after which the contact force stays within ``tol`` × ``weight_N`` of the weight at
+    every later record (NaN if it is not there at the last record)."""
+    t_s, contact_N = np.asarray(t_s, float), np.asarray(contact_N, float)
+    bad = np.abs(contact_N - weight_N) > tol * weight_N
+    if not bad.any():
+        return float(t_s[0])
+    last = int(np.flatnonzero(bad)[-1])
+    return float(t_s[last + 1]) if last + 1 < len(t_s) else float("nan")
 
 
 def convergence_rate(h: np.ndarray, values: np.ndarray) -> dict:

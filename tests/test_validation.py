@@ -35,11 +35,14 @@ def test_a_bad_target_or_factor_table_is_refused(tmp_path):
     with pytest.raises(ValueError, match="low > high.*peak"):
         validation.load_targets(path)
     path = tmp_path / "factors.csv"
-    path.write_text("factor,parameter,low,high,note\nstiffness,youngs,1,2,\n")
+    path.write_text("factor,kind,parameter,low,high,note\nstiffness,physical,youngs,1,2,\n")
     with pytest.raises(ValueError, match="'youngs' is not a StandingParams field"):
         validation.load_factors(path)
-    path.write_text("factor,parameter,low,high,note\nmass,consistent_mass,maybe,,\n")
+    path.write_text("factor,kind,parameter,low,high,note\nmass,numerical,consistent_mass,maybe,,\n")
     with pytest.raises(ValueError, match="not true/false"):
+        validation.load_factors(path)
+    path.write_text("factor,kind,parameter,low,high,note\nmass,exotic,consistent_mass,false,,\n")
+    with pytest.raises(ValueError, match="kind must be"):
         validation.load_factors(path)
 
 
@@ -49,6 +52,7 @@ def test_the_project_factors_are_typed_like_the_parameters_they_change():
         set(factors)
     assert factors["consistent_mass"].values == (False,) and factors["penalty"].values == ("area",)
     assert factors["p_coef"].values == (0.05, 0.2)
+    assert factors["dt_s"].kind == "numerical" and factors["soft_tissue_stiffness_scale"].kind == "physical"
 
 
 def test_one_at_a_time_changes_one_parameter_per_run_and_skips_the_base_value():
@@ -68,6 +72,14 @@ def test_one_at_a_time_changes_one_parameter_per_run_and_skips_the_base_value():
         assert len(changed) == 1
     ch = validation.relative_change(t, ("peak_pressure_kPa", "arch_index"))
     assert np.allclose(ch.peak_pressure_kPa, [0, -50, 100, 10]) and (ch.arch_index == 0).all()
+
+
+def test_settle_time_is_when_the_force_stays_within_the_band_for_good():
+    t = np.linspace(0, 0.1, 11)
+    f = np.array([0, 50, 90, 105, 99.5, 101.5, 99.8, 100.2, 100.0, 99.9, 100.0])
+    assert validation.settle_time(t, f, 100.0) == pytest.approx(0.06)  # 101.5 at 0.05 is the last miss
+    assert validation.settle_time(t, np.full(11, 100.0), 100.0) == 0.0
+    assert np.isnan(validation.settle_time(t, np.r_[np.full(10, 100.0), 90.0], 100.0))
 
 
 def test_richardson_recovers_a_known_order_and_limit_and_refuses_what_does_not_converge():
