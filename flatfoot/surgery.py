@@ -19,6 +19,7 @@ import numpy as np
 import trimesh
 
 from . import booleans
+from .arch import bone_axis
 from .frame import FootAxes
 
 
@@ -66,3 +67,75 @@ def mco(bones: dict[str, trimesh.Trimesh], axes: FootAxes, params: MCOParams | N
               "tuberosity_volume_mm3": float(posterior.volume), "anterior_volume_mm3": float(anterior.volume),
               "volume_change_pct": 100 * (joined.volume / calc.volume - 1)}
     return out, report
+
+
+@dataclass(frozen=True)
+class LCLParams:
+    graft_mm: float = 8.0  #: opening of the osteotomy at the calcaneus's lateral cortex (the graft's length there)
+    cut_from_front_mm: float = 15.0  #: the cut lies this far behind the calcaneus's anterior end (Evans: 1–1.5 cm)
+    skin_blend_mm: float = 20.0  #: the skin turns with the forefoot over this length around the cut
+
+
+#: Bones that stay with the hindfoot in an LCL; every other one turns with the forefoot.
+HINDFOOT = ("tibia", "fibula", "talus", "calcaneus")
+
+
+def _turn(x: np.ndarray, pivot: np.ndarray, up: np.ndarray, angle) -> np.ndarray:
+    """Points turned about the axis ``up`` through ``pivot`` by ``angle`` (rad; one per point or one for all),
+    turning ``long`` toward ``medial`` = up × long for angle > 0 (Rodrigues' formula)."""
+    d = np.asarray(x, float) - pivot
+    a = np.asarray(angle, float).reshape(-1, 1)
+    u = np.asarray(up, float)
+    return pivot + d * np.cos(a) + np.cross(u, d) * np.sin(a) + np.outer(d @ u, u) * (1 - np.cos(a))
+
+
+def lcl(bones: dict[str, trimesh.Trimesh], skin: trimesh.Trimesh, axes: FootAxes, params: LCLParams | None = None
+        ) -> tuple[dict[str, trimesh.Trimesh], trimesh.Trimesh, dict]:
+    """The bones and skin after a lateral column lengthening (Evans type).
+
+    The anterior calcaneus is cut off by a plane across the foot (normal ``long``) ``cut_from_front_mm`` behind its
+    front, and the forefoot — that fragment and every bone but those of :data:`HINDFOOT` — turns about a vertical
+    axis through the talar head (the centre of the talus's distal fifth), toward medial, by the angle that opens the
+    cut by ``graft_mm`` at the calcaneus's lateral cortex. The opening is filled with bone (the graft: the hull of
+    the cut section swept through the turn) and the calcaneus, graft and fragment are joined as one bone. The skin
+    turns with the forefoot, blended to nothing over ``skin_blend_mm`` around the cut. Returns (bones, skin,
+    report)."""
+    p = params or LCLParams()
+    if not set(HINDFOOT) <= set(bones):
+        raise KeyError(f"LCL needs the bones {list(HINDFOOT)}")
+    calc = bones["calcaneus"]
+    v = np.asarray(calc.vertices)
+    s = (v - axes.origin) @ axes.long
+    s_cut = s.max() - p.cut_from_front_mm
+    if s_cut <= s.min():
+        raise ValueError(f"the LCL cut {p.cut_from_front_mm} mm behind the calcaneus's front misses the bone")
+    offset = float(axes.origin @ axes.long + s_cut)
+    posterior = booleans.keep_below(calc, axes.long, offset)
+    anterior = booleans.keep_below(calc, -axes.long, -offset)
+    section = np.asarray(posterior.vertices)[np.abs(posterior.vertices @ axes.long - offset) < 1e-6]
+    head = axes.origin + bone_axis(axes, bones["talus"])[1] @ np.array([axes.long, axes.medial, axes.up])
+    lateral = section[np.argmin((section - head) @ axes.medial)]  # the cut's lateral cortex
+    arm = float(np.linalg.norm(((lateral - head) - ((lateral - head) @ axes.up) * axes.up)))
+    angle = float(2 * np.arcsin(min(p.graft_mm / (2 * arm), 1.0)))  # the chord at the lateral cortex = graft_mm
+
+    def turn(x, a):
+        return _turn(x, head, axes.up, a)
+
+    moved = {}
+    for name, m in bones.items():
+        moved[name] = m if name in HINDFOOT else trimesh.Trimesh(turn(m.vertices, angle), m.faces, process=False)
+    sweep = np.vstack([turn(section, a) for a in np.linspace(0.0, angle, 5)])
+    graft = booleans.hull(sweep)
+    front = trimesh.Trimesh(turn(anterior.vertices, angle), anterior.faces, process=False)
+    joined = booleans.union([posterior, graft, front])
+    if not joined.is_watertight or joined.body_count != 1:
+        raise ValueError("the LCL calcaneus is not one closed bone after joining its fragments and the graft")
+    moved["calcaneus"] = joined
+    sv = (np.asarray(skin.vertices) - axes.origin) @ axes.long
+    tau = np.clip((sv - (s_cut - p.skin_blend_mm / 2)) / p.skin_blend_mm, 0.0, 1.0)
+    w = tau * tau * (3 - 2 * tau)
+    sk = np.array(skin.vertices, dtype=float)
+    sk[w > 0] = turn(sk[w > 0], w[w > 0] * angle)  # the hindfoot's skin is left exactly as it was
+    report = {"graft_mm": p.graft_mm, "angle_deg": float(np.degrees(angle)), "pivot_mm": head, "arm_mm": arm,
+              "graft_volume_mm3": float(joined.volume - calc.volume), "cut_offset_mm": offset}
+    return moved, trimesh.Trimesh(sk, skin.faces, process=False), report

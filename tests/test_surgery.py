@@ -44,3 +44,50 @@ def test_an_mco_that_misses_the_bone_or_separates_the_fragments_is_refused():
         surgery.mco({"calcaneus": calc}, AXES, surgery.MCOParams(cut_fraction=-0.9))
     with pytest.raises(KeyError, match="calcaneus"):
         surgery.mco({"talus": calc}, AXES)
+
+
+def _foot():
+    calc = _calcaneus()  # x 0–60, lateral side at y = −15
+    talus = trimesh.creation.icosphere(3, radius=12.0).apply_translation([40.0, 10.0, 45.0])
+    cuboid = trimesh.creation.box([20.0, 25.0, 20.0]).apply_translation([72.0, -5.0, 12.0])
+    mt5 = trimesh.creation.box([50.0, 10.0, 10.0]).apply_translation([110.0, -10.0, 8.0])
+    bones = {"tibia": trimesh.creation.box([20, 20, 40]).apply_translation([40.0, 10.0, 80.0]),
+             "fibula": trimesh.creation.box([8, 8, 40]).apply_translation([40.0, -15.0, 80.0]),
+             "talus": talus, "calcaneus": calc, "cuboid": cuboid, "metatarsal_5": mt5}
+    skin = trimesh.creation.box([200.0, 80.0, 120.0]).apply_translation([80.0, 0.0, 50.0]).subdivide().subdivide()
+    return bones, skin
+
+
+def test_lcl_opens_the_lateral_column_by_the_graft_and_turns_the_forefoot_rigidly():
+    bones, skin = _foot()
+    new, new_skin, rep = surgery.lcl(bones, skin, AXES, surgery.LCLParams(graft_mm=8.0, cut_from_front_mm=15.0))
+    for name in surgery.HINDFOOT[:3]:
+        assert new[name] is bones[name]
+    # the forefoot bones turn rigidly: their shapes (all vertex distances) are kept, and they move
+    for name in ("cuboid", "metatarsal_5"):
+        a, b = bones[name].vertices, new[name].vertices
+        assert np.allclose(np.linalg.norm(a[1:] - a[0], axis=1), np.linalg.norm(b[1:] - b[0], axis=1))
+        assert np.abs(b - a).max() > 1.0
+    # the lateral cortex of the cut (x = 45, y = −15) opens by exactly the graft length
+    pivot = rep["pivot_mm"]
+    corner = np.array([45.0, -15.0, 0.0])
+    turned = surgery._turn(corner[None], pivot, AXES.up, np.radians(rep["angle_deg"]))[0]
+    assert np.linalg.norm((turned - corner)[:2]) == pytest.approx(8.0)
+    assert rep["angle_deg"] > 0 and turned[0] > corner[0]  # the lateral side moves forward: the forefoot adducts
+    calc = new["calcaneus"]
+    assert calc.is_watertight and calc.body_count == 1
+    assert calc.volume > bones["calcaneus"].volume and rep["graft_volume_mm3"] > 0.5 * 8.0 * 30 * 30 / 2
+    # the skin behind the blend is untouched, the front turned with the forefoot
+    back = skin.vertices[:, 0] < 45.0 - 10.0 - 1e-9
+    assert np.array_equal(new_skin.vertices[back], skin.vertices[back])
+    front = skin.vertices[:, 0] > 45.0 + 10.0 + 1e-9
+    expect = surgery._turn(skin.vertices[front], pivot, AXES.up, np.radians(rep["angle_deg"]))
+    assert np.allclose(new_skin.vertices[front], expect)
+
+
+def test_an_lcl_without_the_hindfoot_or_beyond_the_bone_is_refused():
+    bones, skin = _foot()
+    with pytest.raises(ValueError, match="misses the bone"):
+        surgery.lcl(bones, skin, AXES, surgery.LCLParams(cut_from_front_mm=80.0))
+    with pytest.raises(KeyError, match="talus"):
+        surgery.lcl({k: v for k, v in bones.items() if k != "talus"}, skin, AXES)
