@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import matplotlib
+import matplotlib.ticker
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
@@ -55,13 +56,19 @@ def tornado(change: pd.DataFrame, metrics: tuple[str, ...], path: str | Path, ti
     return atomic.write_figure(fig, path, bbox_inches="tight")
 
 
+UNITS = {"_kPa": "kPa", "_cm2": "cm²", "_pct": "%"}
+
+
 def convergence(levels: pd.DataFrame, metrics: tuple[str, ...], path: str | Path) -> Path:
-    """Each metric against the mesh's node count (log axis), one small panel per metric."""
+    """Each metric against the mesh's node count (log axis, ticks at the levels), one small panel per metric."""
     fig, axes = plt.subplots(1, len(metrics), figsize=(2.6 * len(metrics), 2.6), dpi=130)
     for ax, m in zip(np.atleast_1d(axes), metrics):
         ax.semilogx(levels["nodes"], levels[m], "o-")
         ax.set_title(LABELS.get(m, m), fontsize=9)
         ax.set_xlabel("nodes", fontsize=8)
+        ax.set_ylabel(next((u for k, u in UNITS.items() if m.endswith(k)), ""), fontsize=8)
+        ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+        ax.set_xticks(levels["nodes"], [f"{n / 1000:.0f}k" for n in levels["nodes"]])
         ax.tick_params(labelsize=7)
     fig.tight_layout()
     return atomic.write_figure(fig, path, bbox_inches="tight")
