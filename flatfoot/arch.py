@@ -37,17 +37,11 @@ from .frame import FootAxes
 NEEDED = ("talus", "calcaneus", "navicular", "metatarsal_1", "metatarsal_5")
 
 
-def _local(axes: FootAxes, v: np.ndarray) -> np.ndarray:
-    """(long, medial, up) coordinates of points, from the frame's origin (mm)."""
-    d = np.asarray(v, float) - axes.origin
-    return np.column_stack([d @ axes.long, d @ axes.medial, d @ axes.up])
-
-
 def bone_axis(axes: FootAxes, mesh: trimesh.Trimesh, fraction: float = 0.2) -> tuple[np.ndarray, np.ndarray]:
     """(proximal centre, distal centre) of a bone in local coordinates: the area-weighted centroids of its surface
     in its proximal and distal ``fraction`` of length along ``long`` (area weights: independent of how densely
     the surface is meshed)."""
-    x = _local(axes, mesh.triangles_center)
+    x = axes.local(mesh.triangles_center)
     w = mesh.area_faces
     s = x[:, 0]
     lo, hi = s.min() + fraction * np.ptp(s), s.max() - fraction * np.ptp(s)
@@ -81,7 +75,7 @@ def _support_line(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def _thin_axis(axes: FootAxes, mesh: trimesh.Trimesh) -> np.ndarray:
     """The direction in which a disc-like bone is thinnest (least second moment of its surface area), in local
     coordinates, pointing toward the toes: for the navicular, the normal of its two articular faces."""
-    x = _local(axes, mesh.triangles_center)
+    x = axes.local(mesh.triangles_center)
     w = mesh.area_faces / mesh.area_faces.sum()
     d = x - w @ x
     axis = np.linalg.eigh((d * w[:, None]).T @ d)[1][:, 0]
@@ -94,7 +88,7 @@ def arch_metrics(bones: dict[str, trimesh.Trimesh], axes: FootAxes, ground_heigh
     missing = [b for b in NEEDED if b not in bones]
     if missing:
         raise KeyError(f"arch metrics need the bones {missing}")
-    x = {b: _local(axes, bones[b].vertices) for b in NEEDED}
+    x = {b: axes.local(bones[b].vertices) for b in NEEDED}
     nav = x["navicular"]
     nav_height = float(nav[np.argmax(nav[:, 1]), 2] - ground_height_mm)
     tal = bone_axis(axes, bones["talus"])

@@ -29,6 +29,14 @@ class FootAxes:
         """Signed distance of ``points`` in front of the origin along ``long`` (mm)."""
         return (np.asarray(points) - self.origin) @ self.long
 
+    def local(self, points: np.ndarray) -> np.ndarray:
+        """(long, medial, up) coordinates of ``points`` from the origin (mm), one row per point."""
+        return (np.asarray(points, float) - self.origin) @ np.column_stack([self.long, self.medial, self.up])
+
+    def to_world(self, local: np.ndarray) -> np.ndarray:
+        """The inverse of :meth:`local`."""
+        return self.origin + np.asarray(local, float) @ np.vstack([self.long, self.medial, self.up])
+
 
 def _centroid(meshes: list[trimesh.Trimesh]) -> np.ndarray:
     return np.vstack([m.vertices for m in meshes]).mean(axis=0)

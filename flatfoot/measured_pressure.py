@@ -132,10 +132,10 @@ class Footprint:
     turned: bool  #: the heel lay at the far end of the principal axis
     mirrored: bool  #: the picture is the mirror image of a ``side`` foot seen from above (swapped back)
     medial_rule: str  #: how the medial side was decided
-    centre_mm: np.ndarray = field(default_factory=lambda: np.zeros(2))  #: plate point where u = w = 0
-    long_plate: np.ndarray = field(default_factory=lambda: np.array([0.0, 1.0]))  #: foot axis on the plate
-    u0_mm: float = 0.0  #: u of the heel end (s = 0)
-    sign: float = 1.0  #: v = sign · w, w = cross(up, long) on the plate
+    centre_mm: np.ndarray  #: plate point where u = w = 0
+    long_plate: np.ndarray  #: foot axis on the plate
+    u0_mm: float  #: u of the heel end (s = 0)
+    sign: float  #: v = sign · w, w = cross(up, long) on the plate
 
     def to_plate(self, s: np.ndarray, v_mm: np.ndarray) -> np.ndarray:
         """Plate coordinates (mm) of foot-axis points: the inverse of :func:`align`'s mapping."""

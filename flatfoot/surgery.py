@@ -32,13 +32,11 @@ class MCOParams:
 
 def mco_plane(calcaneus: trimesh.Trimesh, axes: FootAxes, p: MCOParams) -> tuple[np.ndarray, np.ndarray]:
     """(point, unit normal) of the MCO cut; the normal points toward the anterior fragment."""
-    v = np.asarray(calcaneus.vertices)
-    s, h = (v - axes.origin) @ axes.long, (v - axes.origin) @ axes.up
+    x = axes.local(calcaneus.vertices)
+    lo, hi = x.min(axis=0), x.max(axis=0)
     t = np.radians(p.tilt_deg)
     normal = np.cos(t) * axes.long + np.sin(t) * axes.up
-    point = axes.origin + (s.min() + p.cut_fraction * np.ptp(s)) * axes.long + 0.5 * (h.min() + h.max()) * axes.up
-    m = (v - axes.origin) @ axes.medial
-    point = point + 0.5 * (m.min() + m.max()) * axes.medial
+    point = axes.to_world([lo[0] + p.cut_fraction * (hi[0] - lo[0]), 0.5 * (lo[1] + hi[1]), 0.5 * (lo[2] + hi[2])])
     return point, normal / np.linalg.norm(normal)
 
 
@@ -104,8 +102,7 @@ def lcl(bones: dict[str, trimesh.Trimesh], skin: trimesh.Trimesh, axes: FootAxes
     if not set(HINDFOOT) <= set(bones):
         raise KeyError(f"LCL needs the bones {list(HINDFOOT)}")
     calc = bones["calcaneus"]
-    v = np.asarray(calc.vertices)
-    s = (v - axes.origin) @ axes.long
+    s = axes.lengths(calc.vertices)
     s_cut = s.max() - p.cut_from_front_mm
     if s_cut <= s.min():
         raise ValueError(f"the LCL cut {p.cut_from_front_mm} mm behind the calcaneus's front misses the bone")
@@ -113,7 +110,7 @@ def lcl(bones: dict[str, trimesh.Trimesh], skin: trimesh.Trimesh, axes: FootAxes
     posterior = booleans.keep_below(calc, axes.long, offset)
     anterior = booleans.keep_below(calc, -axes.long, -offset)
     section = np.asarray(posterior.vertices)[np.abs(posterior.vertices @ axes.long - offset) < 1e-6]
-    head = axes.origin + bone_axis(axes, bones["talus"])[1] @ np.array([axes.long, axes.medial, axes.up])
+    head = axes.to_world(bone_axis(axes, bones["talus"])[1])
     lateral = section[np.argmin((section - head) @ axes.medial)]  # the cut's lateral cortex
     arm = float(np.linalg.norm(((lateral - head) - ((lateral - head) @ axes.up) * axes.up)))
     angle = float(2 * np.arcsin(min(p.graft_mm / (2 * arm), 1.0)))  # the chord at the lateral cortex = graft_mm
@@ -131,7 +128,7 @@ def lcl(bones: dict[str, trimesh.Trimesh], skin: trimesh.Trimesh, axes: FootAxes
     if not joined.is_watertight or joined.body_count != 1:
         raise ValueError("the LCL calcaneus is not one closed bone after joining its fragments and the graft")
     moved["calcaneus"] = joined
-    sv = (np.asarray(skin.vertices) - axes.origin) @ axes.long
+    sv = axes.lengths(skin.vertices)
     tau = np.clip((sv - (s_cut - p.skin_blend_mm / 2)) / p.skin_blend_mm, 0.0, 1.0)
     w = tau * tau * (3 - 2 * tau)
     sk = np.array(skin.vertices, dtype=float)
