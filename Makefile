@@ -19,6 +19,8 @@ KERNEL  := $(VENV)/share/jupyter/kernels/flatfoot/kernel.json
 
 PATIENT ?= data/patients/bodyparts3d_right_foot
 PROFILE ?= paper
+# Extra papermill arguments for every notebook, e.g. NB_ARGS="-y 'surgery_variants: [none, mco_8]'"
+NB_ARGS ?=
 # Folder holding known datasets; CI and developers use ../shared/data. Empty: user cache, then download.
 DATA    ?= $(if $(FLATFOOT_DATA),$(FLATFOOT_DATA),$(if $(wildcard ../shared/data),$(abspath ../shared/data),))
 export FLATFOOT_DATA := $(DATA)
@@ -81,7 +83,7 @@ $(RUN)/%.ipynb: notebooks/%.ipynb $(SOURCES) params/$(PROFILE).yaml $(STAMP) $(K
 	@mkdir -p $(@D)
 	@echo "── executing $< (patient $(PATIENT_NAME), profile $(PROFILE))"
 	$(PY) -m papermill $< $(@D)/.$(@F).part.ipynb -k flatfoot --cwd notebooks --log-level WARNING --no-progress-bar \
-	  -f params/$(PROFILE).yaml -p patient $(abspath $(PATIENT)) -p build_dir $(OUT_ROOT)
+	  -f params/$(PROFILE).yaml -p patient $(abspath $(PATIENT)) -p build_dir $(OUT_ROOT) $(NB_ARGS)
 	$(PY) -m flatfoot.cli check-executed $(@D)/.$(@F).part.ipynb
 	@mv $(@D)/.$(@F).part.ipynb $@
 

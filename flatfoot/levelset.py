@@ -80,3 +80,29 @@ def closed_level_set(field: np.ndarray, origin: np.ndarray, spacing: float) -> t
     if mesh.volume < 0:
         mesh.invert()
     return mesh
+
+
+def rebuild(mesh: trimesh.Trimesh, spacing_mm: float, pad_mm: float = 2.0) -> trimesh.Trimesh:
+    """A clean closed surface of the solid ``mesh`` encloses: the zero level set of its signed distance on a grid of
+    ``spacing_mm`` (inside by exact column parity; distance to surface samples, exact within two spacings of the
+    surface, where the level set is placed). For a solid joined by booleans,
+    whose cut faces are slivers and steps that simplification cannot always keep untangled. Smooth parts move by
+    a small fraction of the spacing; sharp edges and corners are rounded by about the spacing."""
+    import pyvista as pv  # noqa: PLC0415
+
+    from .proximity import grid_inside, polydata  # noqa: PLC0415
+
+    lo, hi = mesh.bounds
+    origin = lo - pad_mm
+    dims = np.ceil((hi + pad_mm - origin) / spacing_mm).astype(int) + 1
+    P = grid_points(origin, spacing_mm, dims).reshape(-1, 3)
+    d = distance(surface_tree(mesh, lo, hi, spacing_mm / 2), P, pad_mm + spacing_mm)
+    band = np.flatnonzero(d < 2 * spacing_mm)
+    exact = pv.PolyData(P[band]).compute_implicit_distance(polydata(mesh))["implicit_distance"]
+    d[band] = np.abs(np.asarray(exact, dtype=float))
+    d = d.reshape(tuple(dims))
+    inside = grid_inside(mesh, origin, spacing_mm, dims)
+    out = closed_level_set(np.where(inside, d, -d), origin, spacing_mm)
+    if out is None:
+        raise ValueError("the rebuilt surface does not close")
+    return out

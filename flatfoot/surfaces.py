@@ -79,8 +79,14 @@ def _untangled(name: str, mesh: trimesh.Trimesh) -> trimesh.Trimesh | None:
     return fixed
 
 
-def prepare_surfaces(patient: Patient, params: SurfaceParams | None = None, verbose: bool = True) -> PreparedSurfaces:
-    """Every step of the module docstring on one patient; progress to stderr when ``verbose``."""
+def prepare_surfaces(patient: Patient, params: SurfaceParams | None = None, verbose: bool = True,
+                     edit=None) -> PreparedSurfaces:
+    """Every step of the module docstring on one patient; progress to stderr when ``verbose``.
+
+    ``edit`` (optional): ``edit(segments, skin) -> (segments, skin, report)``, applied to the repaired bone segments
+    and skin before the joint gaps are opened, e.g. a surgical operation (:mod:`surgery`); the following steps then
+    treat the edited surfaces like any patient's, and volume changes are measured from the edited ones. Its report
+    is kept in ``summary["edit"]``."""
     params = params or SurfaceParams()
     t0 = time.perf_counter()
     repaired, reports, untangled = {}, {}, {}
@@ -104,6 +110,10 @@ def prepare_surfaces(patient: Patient, params: SurfaceParams | None = None, verb
     if params.keep_phalanges_separate:
         table_seg = segments.separate_phalanges(table_seg)
     segs = segments.build_segments(repaired, table_seg)
+    edit_report = None
+    if edit is not None:
+        segs, skin, edit_report = edit(segs, skin)
+        _log("surfaces edited", t0, verbose)
     raw_nodes = {n: len(m.vertices) for n, m in segs.items()}
     raw_volume = {n: abs(m.volume) for n, m in segs.items()}
     _log(f"{len(segs)} segments", t0, verbose)
@@ -201,6 +211,8 @@ def prepare_surfaces(patient: Patient, params: SurfaceParams | None = None, verb
         "shank_cut_height_mm": float(height),
         "surface_time_s": time.perf_counter() - t0,
     }
+    if edit_report is not None:
+        summary["edit"] = edit_report
     summary["intersections"] = ", ".join(f"{k} ({v})" for k, v in summary_crossings.items()) or "none"
     return PreparedSurfaces(bones_s, cut.skin, cut, axes, table, summary, gapped, segs)
 

@@ -5,7 +5,8 @@ the two fragments are joined again as one bone (the healed state the standing mo
 the posterior facet, from postero-superior to antero-inferior: it passes through the point at ``cut_fraction`` of
 the calcaneus's length from its posterior end (along the foot frame's ``long``, at the bone's mid-height), and its
 normal is ``long`` tilted about the medial axis by ``tilt_deg`` toward ``up``. The shift is along the foot frame's
-medial axis, which lies in the cut plane, so the two cut faces stay in contact.
+medial axis, which lies in the cut plane, so the two cut faces stay in contact. The heel's skin moves with the
+tuberosity (the heel pad is fixed to it), blended to nothing across the cut plane and above the calcaneus.
 
 The plane's position and tilt are parameters (``MCOParams``), not anatomy tables: the defaults are our choice of a
 typical oblique cut (no source gives one number).
@@ -28,6 +29,7 @@ class MCOParams:
     shift_mm: float = 8.0  #: medial displacement of the tuberosity fragment
     cut_fraction: float = 0.4  #: where the cut plane meets the bone's long axis, from its posterior end
     tilt_deg: float = 45.0  #: the plane's normal: ``long`` turned toward ``up`` by this angle
+    skin_blend_mm: float = 20.0  #: the heel's skin follows the shift fully this far from the plane and the bone's top
 
 
 def mco_plane(calcaneus: trimesh.Trimesh, axes: FootAxes, p: MCOParams) -> tuple[np.ndarray, np.ndarray]:
@@ -40,10 +42,17 @@ def mco_plane(calcaneus: trimesh.Trimesh, axes: FootAxes, p: MCOParams) -> tuple
     return point, normal / np.linalg.norm(normal)
 
 
-def mco(bones: dict[str, trimesh.Trimesh], axes: FootAxes, params: MCOParams | None = None
-        ) -> tuple[dict[str, trimesh.Trimesh], dict]:
-    """The bones after an MCO: a new calcaneus (anterior fragment joined to the shifted tuberosity), every other
-    bone unchanged. Returns (bones, report) with the fragments' volumes and the cut plane."""
+def _smoothstep(tau: np.ndarray) -> np.ndarray:
+    tau = np.clip(tau, 0.0, 1.0)
+    return tau * tau * (3 - 2 * tau)
+
+
+def mco(bones: dict[str, trimesh.Trimesh], skin: trimesh.Trimesh, axes: FootAxes, params: MCOParams | None = None
+        ) -> tuple[dict[str, trimesh.Trimesh], trimesh.Trimesh, dict]:
+    """The bones and skin after an MCO: a new calcaneus (anterior fragment joined to the shifted tuberosity), every
+    other bone unchanged, and the heel's skin shifted with the tuberosity: by the full shift posterior of the plane
+    and below the calcaneus's top, blended (smoothstep) to nothing over ``skin_blend_mm`` across the plane and above
+    the top. Returns (bones, skin, report) with the fragments' volumes and the cut plane."""
     p = params or MCOParams()
     if "calcaneus" not in bones:
         raise KeyError("MCO needs a 'calcaneus' bone")
@@ -61,10 +70,15 @@ def mco(bones: dict[str, trimesh.Trimesh], axes: FootAxes, params: MCOParams | N
         raise ValueError(f"the MCO fragments shifted by {p.shift_mm} mm no longer touch: no single calcaneus")
     out = dict(bones)
     out["calcaneus"] = joined
+    sv = np.asarray(skin.vertices, dtype=float)
+    top = float(axes.heights(calc.vertices).max())
+    w = (_smoothstep(((offset - sv @ n) + p.skin_blend_mm / 2) / p.skin_blend_mm)
+         * _smoothstep((top + p.skin_blend_mm - axes.heights(sv)) / p.skin_blend_mm))
+    new_skin = trimesh.Trimesh(sv + np.outer(w * p.shift_mm, axes.medial), skin.faces, process=False)
     report = {"shift_mm": p.shift_mm, "cut_point_mm": point, "cut_normal": n,
               "tuberosity_volume_mm3": float(posterior.volume), "anterior_volume_mm3": float(anterior.volume),
-              "volume_change_pct": 100 * (joined.volume / calc.volume - 1)}
-    return out, report
+              "volume_change_pct": 100 * (joined.volume / calc.volume - 1), "moved_skin_vertices": int((w > 0).sum())}
+    return out, new_skin, report
 
 
 @dataclass(frozen=True)
@@ -129,8 +143,7 @@ def lcl(bones: dict[str, trimesh.Trimesh], skin: trimesh.Trimesh, axes: FootAxes
         raise ValueError("the LCL calcaneus is not one closed bone after joining its fragments and the graft")
     moved["calcaneus"] = joined
     sv = axes.lengths(skin.vertices)
-    tau = np.clip((sv - (s_cut - p.skin_blend_mm / 2)) / p.skin_blend_mm, 0.0, 1.0)
-    w = tau * tau * (3 - 2 * tau)
+    w = _smoothstep((sv - (s_cut - p.skin_blend_mm / 2)) / p.skin_blend_mm)
     sk = np.array(skin.vertices, dtype=float)
     sk[w > 0] = turn(sk[w > 0], w[w > 0] * angle)  # the hindfoot's skin is left exactly as it was
     report = {"graft_mm": p.graft_mm, "angle_deg": float(np.degrees(angle)), "pivot_mm": head, "arm_mm": arm,

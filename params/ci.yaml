@@ -21,3 +21,5 @@ t_end_s: 0.1
 ramp_s: 0.05
 step_check: false
 sensitivity_factors: ["p_coef (eq. 4)", "mass matrix", "time step"]   # a smoke test of the study; paper: all
+surgery_variants: ["none", "lcl_8"]   # 07: the sweep's smoke test (paper: all seven)
+sweep_workers: 1

@@ -40,7 +40,9 @@ SUMMARY_KEYS = {
         "navicular_height_mm_unloaded", "mearys_angle_deg_unloaded", "calcaneal_pitch_deg_unloaded",
         "navicular_height_mm_standing", "flatfoot_navicular_height_mm_standing", "navicular_drop_mm",
         "flatfoot_navicular_drop_mm", "midfoot_contact_area_cm2", "flatfoot_midfoot_contact_area_cm2",
-        "flatfoot_arch_index", "flatfoot_medial_forefoot_share_pct", "operations_built"},
+        "flatfoot_arch_index", "flatfoot_medial_forefoot_share_pct", "operations_built", "n_variants",
+        "n_variants_checks_pass", "best_variant", "best_variant_criterion", "n_trends_tested", "n_trends_agreeing",
+        "sweep_table", "none_peak_pressure_kPa", "none_joint_von_mises_mean_kPa", "none_checks_pass"},
     "04_fe_formulation": {"K_vs_skfem_rel_diff", "patch_test_max_error", "bar_rel_error", "csm_decay_max_deviation",
                           "block_force_balance_error_pct", "assembly_s", "factorisation_s", "solve_step_s", "solver"},
 }
@@ -65,7 +67,10 @@ def test_every_notebook_declares_its_summary_keys():
 @pytest.mark.parametrize("patient,patient_id", [("build/patients/phantom", "phantom"),
                                                  ("data/patients/bodyparts3d_right_foot", "bodyparts3d_right_foot")])
 def test_notebooks_run_on_ci_profile(patient, patient_id):
-    run = make("execute", "PROFILE=ci", f"PATIENT={patient}")
+    # the surgical sweep's smoke test (ci.yaml: no surgery and LCL 8 mm) on the phantom; the default foot's ci
+    # chapter 2 places too few structures for an operation to say anything, so it runs no surgery only
+    extra = [] if patient_id == "phantom" else ["NB_ARGS=-y 'surgery_variants: [none]'"]
+    run = make("execute", "PROFILE=ci", f"PATIENT={patient}", *extra)
     assert run.returncode == 0, run.stdout[-3000:] + run.stderr[-3000:]
     for nb in NOTEBOOKS:
         got = summary(patient_id, nb)
@@ -94,13 +99,23 @@ def test_notebooks_run_on_ci_profile(patient, patient_id):
     sp = summary(patient_id, "07_surgical_planning")  # the PTT flatfoot keeps issue 7's physics checks
     assert sp["flatfoot_force_balance_error_pct"] <= 0.5 and sp["flatfoot_reaction_balance_error_pct"] <= 0.5
     assert sp["flatfoot_kinetic_decays"] is True and sp["n_stabiliser_groups"] >= 4
+    # the sweep: every variant meshes, solves and keeps the physics checks; no surgery is step 2's flatfoot
+    ran = ["none", "lcl_8"] if patient_id == "phantom" else ["none"]
+    assert sp["n_variants"] == len(ran) and sp["n_variants_checks_pass"] == len(ran)
+    assert sp["operations_built"] is (patient_id == "phantom") and sp["n_trends_tested"] >= (patient_id == "phantom")
+    assert sp["none_peak_pressure_kPa"] == pytest.approx(sp["flatfoot_peak_pressure_kPa"], rel=1e-9)
+    for v in ran:
+        assert sp[f"{v}_checks_pass"] is True and sp[f"{v}_force_balance_error_pct"] <= 0.5
+        assert sp[f"{v}_joint_von_mises_mean_kPa"] > 0
+    assert sp["best_variant"] == ("lcl_8" if patient_id == "phantom" else "none")
+    assert (root / sp["sweep_table"]).read_text().count("\n") == 1 + len(ran)
     s = summary(patient_id, "00_patient")
     assert s["n_bones"] == 28 and s["n_surfaces"] == 29
     if patient_id == "phantom":
         assert s["body_mass_kg"] == 70.0 and s["all_inputs_watertight"] is True
     else:
         assert s["body_mass_kg"] == 62.0 and s["foot_length_mm"] == pytest.approx(246.8, rel=0.01)
-    again = make("execute", "PROFILE=ci", f"PATIENT={patient}")
+    again = make("execute", "PROFILE=ci", f"PATIENT={patient}", *extra)
     assert again.returncode == 0 and "executing" not in again.stdout, "nothing changed, so nothing may run again"
 
 

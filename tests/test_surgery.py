@@ -18,10 +18,16 @@ def _calcaneus():
     return box
 
 
+def _heel_skin():
+    """A skin box around the box calcaneus (x 0–60, z 0–30), reaching 150 mm up (the shank)."""
+    return trimesh.creation.box([200.0, 80.0, 160.0]).apply_translation([60.0, 0.0, 70.0]).subdivide().subdivide()
+
+
 def test_mco_shifts_the_tuberosity_medially_and_keeps_one_closed_bone_of_the_same_volume():
     calc = _calcaneus()
     other = trimesh.creation.icosphere(2, radius=5.0).apply_translation([90.0, 0, 10])
-    bones, rep = surgery.mco({"calcaneus": calc, "cuboid": other}, AXES, surgery.MCOParams(shift_mm=8.0))
+    bones, _, rep = surgery.mco({"calcaneus": calc, "cuboid": other}, _heel_skin(), AXES,
+                                surgery.MCOParams(shift_mm=8.0))
     new = bones["calcaneus"]
     assert new.is_watertight and new.body_count == 1 and bones["cuboid"] is other
     assert new.volume == pytest.approx(calc.volume, rel=1e-9) and abs(rep["volume_change_pct"]) < 1e-7
@@ -36,14 +42,28 @@ def test_mco_shifts_the_tuberosity_medially_and_keeps_one_closed_bone_of_the_sam
     assert posterior[:, 1].max() == pytest.approx(15.0 + 8.0) and posterior[:, 1].min() == pytest.approx(-15.0 + 8.0)
 
 
+def test_mco_moves_the_heel_skin_with_the_tuberosity_and_leaves_the_forefoot_and_shank_skin():
+    skin = _heel_skin()
+    _, new, rep = surgery.mco({"calcaneus": _calcaneus()}, skin, AXES, surgery.MCOParams(shift_mm=8.0,
+                                                                                          skin_blend_mm=20.0))
+    x, move = skin.vertices, new.vertices - skin.vertices
+    assert np.allclose(move[:, [0, 2]], 0.0) and np.all(move[:, 1] >= -1e-12) and np.all(move[:, 1] <= 8.0 + 1e-12)
+    side = x[:, 0] + x[:, 2] - 39.0  # sqrt(2) x the signed distance to the cut plane x + z = 39
+    heel = (side < -10.0 * 2 ** 0.5) & (x[:, 2] < 30.0)  # 10 mm behind the plane, below the bone's top
+    assert heel.any() and np.allclose(move[heel, 1], 8.0)
+    still = (side > 10.0 * 2 ** 0.5) | (x[:, 2] > 30.0 + 20.0)
+    assert still.any() and np.allclose(move[still], 0.0)
+    assert rep["moved_skin_vertices"] == int((np.abs(move[:, 1]) > 0).sum())
+
+
 def test_an_mco_that_misses_the_bone_or_separates_the_fragments_is_refused():
     calc = _calcaneus()
     with pytest.raises(ValueError, match="no longer touch"):
-        surgery.mco({"calcaneus": calc}, AXES, surgery.MCOParams(shift_mm=35.0))
+        surgery.mco({"calcaneus": calc}, _heel_skin(), AXES, surgery.MCOParams(shift_mm=35.0))
     with pytest.raises(ValueError, match="does not cut it in two"):
-        surgery.mco({"calcaneus": calc}, AXES, surgery.MCOParams(cut_fraction=-0.9))
+        surgery.mco({"calcaneus": calc}, _heel_skin(), AXES, surgery.MCOParams(cut_fraction=-0.9))
     with pytest.raises(KeyError, match="calcaneus"):
-        surgery.mco({"talus": calc}, AXES)
+        surgery.mco({"talus": calc}, _heel_skin(), AXES)
 
 
 def _foot():

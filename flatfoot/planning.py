@@ -1,0 +1,335 @@
+"""Surgical planning (issue 8 §2–5): the PTT flatfoot, the operations as variants of the whole pipeline, the sweep.
+
+A variant is one operation of ``data/surgical_variants.csv`` (no surgery, MCO by a medial shift, LCL by a graft
+length). :func:`run_variant` applies it as a geometry edit to the patient's repaired surfaces (:mod:`surgery`,
+through :func:`surfaces.prepare_surfaces`'s ``edit`` hook) and then runs chapters 1–3 unchanged — joint gaps, skin
+clearance, simplification, connective tissue placed by the same rules (so attachments follow the moved fragments),
+the volume mesh — and chapter 5's standing on the flatfoot (:func:`ptt_params`). Each variant gives one row of
+figures (:func:`variant_figures`): plantar pressure, medial / lateral forefoot share, midfoot contact, arch
+metrics and the stress in the talonavicular joint region (:func:`joint_stress`). :func:`best_variant` picks one by a
+stated criterion.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, replace
+from multiprocessing import get_context
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from scipy.spatial import cKDTree
+
+from . import (arch, atomic, connective, frame, integrate, levelset, loads, paths, standing, surfaces, surgery, volume,
+               volume_io)
+from .patient import load_patient
+
+
+@dataclass(frozen=True)
+class Variant:
+    name: str  #: e.g. ``mco_8``; the key of its figures in ``summary.json``
+    operation: str  #: ``none`` | ``mco`` | ``lcl``
+    size_mm: float  #: MCO: medial shift; LCL: graft length at the lateral cortex
+    label: str
+
+
+def variants(path=None) -> list[Variant]:
+    """The variants of ``data/surgical_variants.csv`` (columns name, operation, size_mm, label, source)."""
+    tab = pd.read_csv(path or paths.DATA / "surgical_variants.csv")
+    bad = sorted(set(tab.operation) - {"none", "mco", "lcl"})
+    if bad:
+        raise ValueError(f"{path or 'data/surgical_variants.csv'}: unknown operation(s) {bad}; use none, mco or lcl")
+    return [Variant(r.name, r.operation, float(r.size_mm), r.label) for r in tab.itertuples()]
+
+
+def edit_for(variant: Variant):
+    """The geometry edit of ``variant`` for :func:`surfaces.prepare_surfaces` (None for no surgery): the operation
+    in the plantar frame of the repaired segments, the joined calcaneus rebuilt as the level set of its signed
+    distance on a grid of half its mean edge length (its cut faces are slivers and steps, which simplification
+    cannot always keep untangled)."""
+    if variant.operation == "none":
+        return None
+
+    def edit(segs, skin):
+        axes = frame.plantar_frame(segs)
+        if variant.operation == "mco":
+            bones, new_skin, rep = surgery.mco(segs, skin, axes, surgery.MCOParams(shift_mm=variant.size_mm))
+        else:
+            bones, new_skin, rep = surgery.lcl(segs, skin, axes, surgery.LCLParams(graft_mm=variant.size_mm))
+        spacing = 0.5 * float(segs["calcaneus"].edges_unique_length.mean())
+        bones["calcaneus"] = levelset.rebuild(bones["calcaneus"], spacing)
+        rep = {k: (np.asarray(v).tolist() if isinstance(v, np.ndarray) else float(v) if isinstance(v, np.floating)
+                   else v) for k, v in rep.items()}
+        rep["rebuild_spacing_mm"] = spacing
+        return bones, new_skin, dict(rep, operation=variant.operation)
+
+    return edit
+
+
+def ptt_params(base: standing.StandingParams, groups: list[str], tendons, path=None
+               ) -> tuple[standing.StandingParams, list[str]]:
+    """The flatfoot of PTT dysfunction (issue 8 §2): ``base`` with the stiffness factors of
+    ``data/ptt_flatfoot.csv`` for the stabiliser groups present in the mesh (``groups``: the model's stiffness
+    groups) and its tendon force factors. Returns the parameters and what the table names that this model lacks."""
+    ptt = pd.read_csv(path or paths.DATA / "ptt_flatfoot.csv")
+    present = {g.split("@")[1] for g in set(groups) if "@" in g}
+    stab, ten = ptt[ptt.kind == "stabiliser"], ptt[ptt.kind == "tendon"]
+    params = replace(base,
+                     stabiliser_stiffness=tuple((r.name, float(r.scale)) for r in stab.itertuples() if r.name in present),
+                     tendon_force_scale=tuple((r.name, float(r.scale)) for r in ten.itertuples() if r.name in tendons))
+    missing = sorted(set(stab.name) - present) + sorted(set(ten.name) - set(tendons))
+    return params, missing
+
+
+def joint_region(mesh: volume.VolumeMesh, a: str, b: str, reach_mm: float = 3.0) -> np.ndarray:
+    """Tets of the joint space between bone regions ``a`` and ``b``: every soft-tissue tet whose centroid lies
+    within ``reach_mm`` of a node of each bone. The joint space is soft tissue here (chapter 1's gap stands in for
+    cartilage); ligaments across the joint are left out, being some 100 times stiffer and not placed alike on
+    every variant."""
+    regions = list(mesh.regions)
+    for name in (a, b):
+        if name not in regions:
+            raise KeyError(f"no bone region '{name}' in the mesh (regions: {', '.join(regions[:6])}, …)")
+    near = np.asarray(mesh.materials, dtype=object)[mesh.region] == "soft_tissue"
+    centroid = mesh.nodes_mm[mesh.tets].mean(axis=1)
+    for name in (a, b):
+        nodes = np.unique(mesh.tets[mesh.region == regions.index(name)])
+        d, _ = cKDTree(mesh.nodes_mm[nodes]).query(centroid[near], distance_upper_bound=reach_mm)
+        keep = np.flatnonzero(near)[np.isfinite(d)]
+        near = np.zeros_like(near)
+        near[keep] = True
+    return np.flatnonzero(near)
+
+
+def joint_stress(sm: standing.StandingModel, mesh: volume.VolumeMesh, u: np.ndarray, a: str = "talus",
+                 b: str = "navicular", reach_mm: float = 3.0) -> dict:
+    """Stress in the joint space of ``a`` and ``b`` (:func:`joint_region`) under the displacement ``u`` (m):
+    volume-weighted mean and largest von Mises stress and mean compression (−σ_min), kPa."""
+    tets = joint_region(mesh, a, b, reach_mm)
+    if not len(tets):
+        return {"joint_tets": 0, "joint_von_mises_mean_kPa": float("nan"), "joint_von_mises_max_kPa": float("nan"),
+                "joint_compression_mean_kPa": float("nan"), "joint_volume_mm3": 0.0}
+    st = standing.element_stress(sm, mesh, u)
+    x = mesh.nodes_mm[mesh.tets[tets]]
+    vol = np.abs(np.einsum("ij,ij->i", np.cross(x[:, 1] - x[:, 0], x[:, 2] - x[:, 0]), x[:, 3] - x[:, 0])) / 6
+    vm, comp = st["von_mises_Pa"][tets] / 1e3, -st["min_principal_Pa"][tets] / 1e3
+    return {"joint_tets": int(len(tets)), "joint_volume_mm3": float(vol.sum()),
+            "joint_von_mises_mean_kPa": float(vm @ vol / vol.sum()), "joint_von_mises_max_kPa": float(vm.max()),
+            "joint_compression_mean_kPa": float(comp @ vol / vol.sum())}
+
+
+@dataclass(frozen=True)
+class Settings:
+    """The chapters' profile parameters a variant is built with (the same as chapters 1–5 of the profile)."""
+
+    surface: surfaces.SurfaceParams
+    connective: connective.ConnectiveParams
+    mesh: volume.MeshParams
+    node_sets: volume.NodeSetParams
+    standing: standing.StandingParams  #: the normal foot's; :func:`ptt_params` makes it a flatfoot
+
+
+def variant_figures(sm, mesh, bones, final, hist, tendons, axes) -> dict:
+    """One row of the sweep: the standing checks, plantar figures, arch metrics loaded and the talonavicular
+    joint stress of the end state ``final`` of the model ``sm`` on ``mesh`` (built from ``bones``)."""
+    res = standing.plantar_result(sm, final, axes.long)
+    c = standing.checks(sm, final, hist)
+    rest = integrate.initial_state(sm.model)
+    unloaded = arch.arch_metrics(bones, axes, standing.ground_height_mm(sm, rest, axes.origin))
+    loaded = arch.arch_metrics(arch.loaded(bones, mesh.nodes_mm, final.u * 1e3), axes,
+                               standing.ground_height_mm(sm, final, axes.origin))
+    fore = res["regions"]["forefoot"]
+    medial = res["medial_forefoot_share_pct"]
+    row = {"peak_pressure_kPa": res["summary"]["peak_pressure_kPa"],
+           "contact_area_cm2": res["summary"]["contact_area_cm2"],
+           "midfoot_contact_area_cm2": res["regions"]["midfoot"]["contact_area_cm2"],
+           "midfoot_share_pct": float(res["regions"]["midfoot"]["share_pct"]),
+           "rearfoot_share_pct": float(res["regions"]["rearfoot"]["share_pct"]),
+           "forefoot_share_pct": float(fore["share_pct"]),
+           "medial_forefoot_share_pct": medial, "lateral_forefoot_share_pct": float(fore["share_pct"]) - medial,
+           "arch_index": res["arch_index"]}
+    row.update({f"{k}_unloaded": v for k, v in unloaded.items()})
+    row.update({f"{k}_standing": v for k, v in loaded.items()})
+    row["navicular_drop_mm"] = unloaded["navicular_height_mm"] - loaded["navicular_height_mm"]
+    row.update(joint_stress(sm, mesh, final.u))
+    row.update({"force_balance_error_pct": c["force_balance_error_pct"],
+                "reaction_balance_error_pct": c["reaction_balance_error_pct"], "finite": c["finite"],
+                "kinetic_decays": c["kinetic_decays"]})
+    row["checks_pass"] = bool(c["force_balance_error_pct"] < 0.5 and c["reaction_balance_error_pct"] < 0.5
+                              and c["finite"] and c["kinetic_decays"])
+    return row
+
+
+def flatfoot_run(mesh, tendons, body_weight_N: float, axes, params: standing.StandingParams):
+    """Standing on the flatfoot of ``mesh``: (model, end state, history, what the PTT table names but is missing)."""
+    sm0 = standing.build(mesh, tendons, body_weight_N, axes.up, params)
+    flat, missing = ptt_params(params, sm0.groups, tendons)
+    sm = standing.build(mesh, tendons, body_weight_N, axes.up, flat, sm0.partial)
+    final, hist, _ = integrate.simulate(sm.model, flat.dt_s, flat.t_end_s, progress=False)
+    return sm, final, hist, missing
+
+
+def run_variant(patient_folder, variant: Variant, settings: Settings, folder, reuse=None, verbose: bool = False
+                ) -> dict:
+    """The whole pipeline on one variant, its outputs in ``folder`` (``01_surface_meshes/``,
+    ``02_connective_tissue/``, ``03_volume_mesh/`` as the chapters write them, and ``figures.json``), and its row of
+    figures. ``reuse`` (no surgery only): a build folder whose chapter 1–3 outputs of this patient are taken as this
+    variant's (they are what the same steps give). Times per step in ``time_<step>_s``."""
+    p = load_patient(patient_folder)
+    folder = Path(folder)
+    W = p.subject.body_weight_N
+    times = {}
+    t = time.perf_counter()
+    if reuse is not None:
+        if variant.operation != "none":
+            raise ValueError(f"{variant.name}: only the variant without surgery can reuse the chapters' outputs")
+        src = Path(reuse)
+        bones, skin, cut_point, cut_normal = surfaces.load_prepared(paths.run_dir(p.id, "01_surface_meshes", src))
+        structures, tendons = connective.load_saved(paths.run_dir(p.id, "02_connective_tissue", src))
+        mesh = volume_io.load(paths.run_dir(p.id, "03_volume_mesh", src))
+        n_structures = len(structures)
+        failed = json.loads((paths.run_dir(p.id, "02_connective_tissue", src) / "summary.json").read_text()
+                            ).get("failed_structures", "")
+        times["time_reused_s"] = time.perf_counter() - t
+    else:
+        prepared = surfaces.prepare_surfaces(p, settings.surface, verbose, edit=edit_for(variant))
+        surfaces.save_prepared(prepared, folder / "01_surface_meshes")
+        bones, skin = prepared.bones, prepared.skin
+        cut_point, cut_normal = prepared.cut.plane_point, prepared.cut.plane_normal
+        times["time_surfaces_s"] = time.perf_counter() - t
+        t = time.perf_counter()
+        override = Path(patient_folder) / "attachments.csv"
+        ct = connective.build(bones, skin, cut_point, cut_normal, W, settings.connective,
+                              pd.read_csv(override) if override.exists() else None, strict=False, verbose=verbose)
+        connective.save(ct, folder / "02_connective_tissue", loads.scaled_tendon_forces(W))
+        structures, tendons = connective.load_saved(folder / "02_connective_tissue")
+        n_structures = len(structures)
+        failed = ", ".join(ct.summary["failed"]) or "none"
+        times["time_connective_s"] = time.perf_counter() - t
+        t = time.perf_counter()
+        axes_b = frame.plantar_frame(bones)
+        mesh, _, _ = volume.mesh_foot(skin, bones, structures, tendons, cut_point, cut_normal, axes_b.up,
+                                      settings.mesh, settings.node_sets, connective.foot_scale(bones, axes_b))
+        volume_io.save(mesh, folder / "03_volume_mesh")
+        times["time_volume_mesh_s"] = time.perf_counter() - t
+    t = time.perf_counter()
+    axes = frame.plantar_frame(bones)
+    sm, final, hist, missing = flatfoot_run(mesh, tendons, W, axes, settings.standing)
+    row = {"variant": variant.name, "operation": variant.operation, "size_mm": variant.size_mm,
+           "label": variant.label}
+    row.update(variant_figures(sm, mesh, bones, final, hist, tendons, axes))
+    row.update({"n_nodes": int(len(mesh.nodes_mm)), "n_tets": int(len(mesh.tets)), "n_structures": n_structures,
+                "failed_structures": failed, "ptt_factors_not_applied": ", ".join(missing) or "none"})
+    times["time_standing_s"] = time.perf_counter() - t
+    row.update(times)
+    row["time_total_s"] = float(sum(times.values()))
+    atomic.write_text(folder / "figures.json", json.dumps(row, indent=1, default=float) + "\n")
+    return row
+
+
+def _run_one(args) -> dict:
+    return run_variant(*args)
+
+
+def sweep(patient_folder, chosen: list[Variant], settings: Settings, folder, reuse=None, workers: int = 1,
+          progress: bool = True) -> pd.DataFrame:
+    """:func:`run_variant` for each variant (the one without surgery reusing ``reuse``'s chapters), ``workers``
+    at a time in separate processes; one row per variant, in the order given."""
+    folder = Path(folder)
+    jobs = [(patient_folder, v, settings, folder / v.name, reuse if v.operation == "none" else None)
+            for v in chosen]
+    t0 = time.perf_counter()
+    rows = {}
+
+    def done(row):
+        rows[row["variant"]] = row
+        if progress:
+            print(f"[sweep {time.perf_counter() - t0:6.0f} s] {row['variant']}: {row['time_total_s']:.0f} s, "
+                  f"{row['n_nodes']:,} nodes, checks pass: {row['checks_pass']}", flush=True)
+
+    if workers > 1 and len(jobs) > 1:
+        with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
+            for row in pool.map(_run_one, jobs):
+                done(row)
+    else:
+        for job in jobs:
+            done(run_variant(*job))
+    return pd.DataFrame([rows[v.name] for v in chosen]).set_index("variant")
+
+
+def best_variant(table: pd.DataFrame, criterion: str = "joint_von_mises_mean_kPa") -> str:
+    """The operation (not "no surgery") with the lowest ``criterion`` among those whose physics checks pass; ties
+    go to the first in the table. Raises if no operation qualifies."""
+    ops = table[(table.operation != "none") & table.checks_pass.astype(bool) & np.isfinite(table[criterion])]
+    if not len(ops):
+        raise ValueError(f"no operation passed its physics checks with a finite {criterion}")
+    return str(ops[criterion].idxmin())
+
+
+def settings_from(profile: dict) -> Settings:
+    """:class:`Settings` from a profile's parameters (the names of ``params/<profile>.yaml`` and of the chapters'
+    parameter cells); chapter 2's rule parameters not in the profile keep their defaults."""
+    g = profile.get
+    return Settings(
+        surface=surfaces.SurfaceParams(min_gap_mm=g("min_gap_mm", 1.0),
+                                       min_skin_clearance_mm=g("min_skin_clearance_mm", 1.0),
+                                       surface_node_budget=int(g("surface_node_budget", 5500)),
+                                       skin_node_weight=g("skin_node_weight", 0.2),
+                                       keep_phalanges_separate=bool(g("keep_phalanges_separate", False))),
+        connective=replace(connective.ConnectiveParams(), attempts=int(g("attempts", 24)),
+                           min_patch_separation_mm=g("min_patch_separation_mm", 8.0),
+                           clearance_mm=g("clearance_mm", 0.6)),
+        mesh=volume.MeshParams(radius_edge=g("volume_radius_edge", 3.0),
+                               min_dihedral_deg=g("volume_min_dihedral_deg", 0.0),
+                               max_dihedral_deg=g("volume_max_dihedral_deg", 150.0),
+                               soft_tissue_max_volume_mm3=g("volume_soft_tissue_max_volume_mm3", 0.0),
+                               bone_max_volume_mm3=g("volume_bone_max_volume_mm3", 0.0)),
+        node_sets=volume.NodeSetParams(plantar_max_height_mm=g("plantar_max_height_mm", 25.0)),
+        standing=standing.StandingParams(dt_s=g("dt_s", 2e-3), t_end_s=g("t_end_s", 0.1), ramp_s=g("ramp_s", 0.05)))
+
+
+#: The published trends of literature.md §5 that the sweep is compared with: (trend, source, test on the table)
+TRENDS = (
+    ("MCO: the medial forefoot share falls as the shift grows", "Kobayashi et al. 2024 (MDCO 4/8/12 mm)",
+     "mco", "medial_forefoot_share_pct", "falls"),
+    ("MCO: the lateral forefoot share rises as the shift grows", "Kobayashi et al. 2024",
+     "mco", "lateral_forefoot_share_pct", "rises"),
+    ("MCO: the medial arch rises (navicular height, standing)", "Kobayashi et al. 2024",
+     "mco", "navicular_height_mm_standing", "rises"),
+    ("MCO relieves the talonavicular joint", "Wang et al. 2015 (Abaqus)", "mco", "joint_von_mises_mean_kPa", "below"),
+    ("LCL relieves the talonavicular joint", "Wang et al. 2015", "lcl", "joint_von_mises_mean_kPa", "below"),
+    ("LCL relieves the talonavicular joint more than MCO", "Wang et al. 2015", "lcl", "joint_von_mises_mean_kPa",
+     "lcl<mco"),
+)
+
+
+def published_trends(table: pd.DataFrame) -> pd.DataFrame:
+    """Each trend of :data:`TRENDS` checked on the sweep ``table`` (needs the no-surgery row): "falls" / "rises":
+    the figure moves monotonically that way from no surgery through the operation's sizes; "below": every size
+    gives less than no surgery; "lcl<mco": the smallest LCL value is below the smallest MCO value. A trend whose
+    variants are not all in the table is marked not tested."""
+    rows = []
+    for trend, source, op, col, how in TRENDS:
+        ops = table[table.operation == op].sort_values("size_mm")
+        base = table.loc["none", col] if "none" in table.index else np.nan
+        values = np.r_[base, ops[col].to_numpy(float)]
+        tested, agrees = len(ops) > 0 and np.isfinite(values).all(), False
+        if how in ("falls", "rises"):
+            steps = np.diff(values)
+            agrees = bool(np.all(steps < 0) if how == "falls" else np.all(steps > 0))
+            shown = " → ".join(f"{v:.3g}" for v in values)
+        elif how == "below":
+            agrees = bool(np.all(values[1:] < base))
+            shown = f"none {base:.3g}; " + ", ".join(f"{r.label} {r[col]:.3g}" for _, r in ops.iterrows())
+        else:
+            mco = table.loc[table.operation == "mco", col].to_numpy(float)
+            tested = tested and len(mco) > 0 and np.isfinite(mco).all()
+            agrees = bool(tested and values[1:].min() < mco.min())
+            shown = (f"lowest LCL {values[1:].min():.3g}, lowest MCO {mco.min():.3g}" if tested
+                     else "not all variants run")
+        rows.append({"trend": trend, "source": source, "figure": col, "model": shown if tested else "not run",
+                     "tested": bool(tested), "agrees": bool(agrees and tested)})
+    return pd.DataFrame(rows).set_index("trend")
