@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import json
 import time
+from contextlib import contextmanager
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, replace
 from multiprocessing import get_context
@@ -26,6 +27,18 @@ from scipy.spatial import cKDTree
 from . import (arch, atomic, connective, frame, integrate, levelset, loads, paths, standing, surfaces, surgery, volume,
                volume_io)
 from .patient import load_patient
+
+
+class VariantError(RuntimeError):
+    """A variant's pipeline stopped: names the variant, the step and the reason."""
+
+
+@contextmanager
+def _step(variant: "Variant", what: str):
+    try:
+        yield
+    except Exception as exc:  # any step's refusal (surfaces, rules, TetGen, solver) ends this variant only
+        raise VariantError(f"{variant.label}: {what}: {type(exc).__name__}: {exc}") from exc
 
 
 @dataclass(frozen=True)
@@ -195,32 +208,37 @@ def run_variant(patient_folder, variant: Variant, settings: Settings, folder, re
                             ).get("failed_structures", "")
         times["time_reused_s"] = time.perf_counter() - t
     else:
-        prepared = surfaces.prepare_surfaces(p, settings.surface, verbose, edit=edit_for(variant))
-        surfaces.save_prepared(prepared, folder / "01_surface_meshes")
+        with _step(variant, "the operation and chapter 1 (surfaces)"):
+            prepared = surfaces.prepare_surfaces(p, settings.surface, verbose, edit=edit_for(variant))
+            surfaces.save_prepared(prepared, folder / "01_surface_meshes")
         bones, skin = prepared.bones, prepared.skin
         cut_point, cut_normal = prepared.cut.plane_point, prepared.cut.plane_normal
         times["time_surfaces_s"] = time.perf_counter() - t
         t = time.perf_counter()
         override = Path(patient_folder) / "attachments.csv"
-        ct = connective.build(bones, skin, cut_point, cut_normal, W, settings.connective,
-                              pd.read_csv(override) if override.exists() else None, strict=False, verbose=verbose)
-        connective.save(ct, folder / "02_connective_tissue", loads.scaled_tendon_forces(W))
-        structures, tendons = connective.load_saved(folder / "02_connective_tissue")
+        with _step(variant, "chapter 2 (connective tissue)"):
+            ct = connective.build(bones, skin, cut_point, cut_normal, W, settings.connective,
+                                  pd.read_csv(override) if override.exists() else None, strict=False,
+                                  verbose=verbose)
+            connective.save(ct, folder / "02_connective_tissue", loads.scaled_tendon_forces(W))
+            structures, tendons = connective.load_saved(folder / "02_connective_tissue")
         n_structures = len(structures)
         failed = ", ".join(ct.summary["failed"]) or "none"
         times["time_connective_s"] = time.perf_counter() - t
         t = time.perf_counter()
         axes_b = frame.plantar_frame(bones)
-        mesh, _, _ = volume.mesh_foot(skin, bones, structures, tendons, cut_point, cut_normal, axes_b.up,
-                                      settings.mesh, settings.node_sets, connective.foot_scale(bones, axes_b))
-        volume_io.save(mesh, folder / "03_volume_mesh")
+        with _step(variant, "chapter 3 (volume mesh)"):
+            mesh, _, _ = volume.mesh_foot(skin, bones, structures, tendons, cut_point, cut_normal, axes_b.up,
+                                          settings.mesh, settings.node_sets, connective.foot_scale(bones, axes_b))
+            volume_io.save(mesh, folder / "03_volume_mesh")
         times["time_volume_mesh_s"] = time.perf_counter() - t
     t = time.perf_counter()
     axes = frame.plantar_frame(bones)
-    sm, final, hist, missing = flatfoot_run(mesh, tendons, W, axes, settings.standing)
     row = {"variant": variant.name, "operation": variant.operation, "size_mm": variant.size_mm,
-           "label": variant.label}
-    row.update(variant_figures(sm, mesh, bones, final, hist, tendons, axes))
+           "label": variant.label, "error": ""}
+    with _step(variant, "standing (chapter 5) and its figures"):
+        sm, final, hist, missing = flatfoot_run(mesh, tendons, W, axes, settings.standing)
+        row.update(variant_figures(sm, mesh, bones, final, hist, tendons, axes))
     row.update({"n_nodes": int(len(mesh.nodes_mm)), "n_tets": int(len(mesh.tets)), "n_structures": n_structures,
                 "failed_structures": failed, "ptt_factors_not_applied": ", ".join(missing) or "none"})
     times["time_standing_s"] = time.perf_counter() - t
@@ -231,13 +249,21 @@ def run_variant(patient_folder, variant: Variant, settings: Settings, folder, re
 
 
 def _run_one(args) -> dict:
-    return run_variant(*args)
+    """:func:`run_variant`, or for a variant whose pipeline stopped, a row with the reason in ``error``, its
+    checks failed and no figures (the other variants go on)."""
+    try:
+        return run_variant(*args)
+    except VariantError as exc:
+        v = args[1]
+        return {"variant": v.name, "operation": v.operation, "size_mm": v.size_mm, "label": v.label,
+                "error": str(exc), "checks_pass": False, "n_nodes": 0, "time_total_s": float("nan")}
 
 
 def sweep(patient_folder, chosen: list[Variant], settings: Settings, folder, reuse=None, workers: int = 1,
           progress: bool = True) -> pd.DataFrame:
     """:func:`run_variant` for each variant (the one without surgery reusing ``reuse``'s chapters), ``workers``
-    at a time in separate processes; one row per variant, in the order given."""
+    at a time in separate processes; one row per variant, in the order given. A variant whose pipeline stops
+    is a row with the reason in ``error`` (and NaN figures), not the end of the sweep."""
     folder = Path(folder)
     jobs = [(patient_folder, v, settings, folder / v.name, reuse if v.operation == "none" else None)
             for v in chosen]
@@ -247,8 +273,9 @@ def sweep(patient_folder, chosen: list[Variant], settings: Settings, folder, reu
     def done(row):
         rows[row["variant"]] = row
         if progress:
-            print(f"[sweep {time.perf_counter() - t0:6.0f} s] {row['variant']}: {row['time_total_s']:.0f} s, "
-                  f"{row['n_nodes']:,} nodes, checks pass: {row['checks_pass']}", flush=True)
+            print(f"[sweep {time.perf_counter() - t0:6.0f} s] {row['variant']}: "
+                  + (f"{row['time_total_s']:.0f} s, {row['n_nodes']:,} nodes, checks pass: {row['checks_pass']}"
+                     if not row["error"] else f"stopped: {row['error']}"), flush=True)
 
     if workers > 1 and len(jobs) > 1:
         with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
@@ -256,7 +283,7 @@ def sweep(patient_folder, chosen: list[Variant], settings: Settings, folder, reu
                 done(row)
     else:
         for job in jobs:
-            done(run_variant(*job))
+            done(_run_one(job))
     return pd.DataFrame([rows[v.name] for v in chosen]).set_index("variant")
 
 

@@ -148,3 +148,22 @@ def test_the_sweep_figure_is_written(tmp_path):
     t.loc["lcl_6", "checks_pass"] = False
     out = planning_figures.sweep(t, tmp_path / "sweep.png", best="lcl_8")
     assert out.exists() and out.stat().st_size > 10_000
+
+
+def test_a_variant_whose_pipeline_stops_is_a_row_naming_the_step_and_the_sweep_goes_on(phantom_dir, tmp_path,
+                                                                                         monkeypatch):
+    from flatfoot.repair import SurfaceError
+
+    def refuse(*args, **kwargs):
+        raise SurfaceError("calcaneus.stl: the bone lies 60% outside the skin")
+
+    monkeypatch.setattr(planning.surfaces, "prepare_surfaces", refuse)
+    vs = {v.name: v for v in planning.variants()}
+    settings = planning.settings_from({})
+    table = planning.sweep(phantom_dir, [vs["mco_8"], vs["lcl_6"]], settings, tmp_path, workers=1, progress=False)
+    assert list(table.index) == ["mco_8", "lcl_6"] and not table.checks_pass.any()
+    assert table.loc["mco_8", "error"] == ("MCO 8 mm: the operation and chapter 1 (surfaces): SurfaceError: "
+                                           "calcaneus.stl: the bone lies 60% outside the skin")
+    with pytest.raises(ValueError, match="no operation"):
+        planning.best_variant(table.assign(joint_von_mises_mean_kPa=np.nan))
+    assert not (tmp_path / "mco_8" / "figures.json").exists()  # nothing half-written for a stopped variant
