@@ -1,7 +1,7 @@
 """Surgical planning (issue 8 §2–5): the PTT flatfoot, the operations as variants of the whole pipeline, the sweep.
 
 A variant is one operation of ``data/surgical_variants.csv`` (no surgery, MCO by a medial shift, LCL by a graft
-length). :func:`run_variant` applies it as a geometry edit to the patient's repaired surfaces (:mod:`surgery`,
+length, and a sham: the MCO's cut with no shift, a control for what re-running chapters 1–3 alone changes). :func:`run_variant` applies it as a geometry edit to the patient's repaired surfaces (:mod:`surgery`,
 through :func:`surfaces.prepare_surfaces`'s ``edit`` hook) and then runs chapters 1–3 unchanged — joint gaps, skin
 clearance, simplification, connective tissue placed by the same rules (so attachments follow the moved fragments),
 the volume mesh — and chapter 5's standing on the flatfoot (:func:`ptt_params`). Each variant gives one row of
@@ -41,10 +41,16 @@ def _step(variant: "Variant", what: str):
         raise VariantError(f"{variant.label}: {what}: {type(exc).__name__}: {exc}") from exc
 
 
+#: The operations a variant may name; ``sham`` is the MCO's cut and rejoin with no shift.
+OPERATIONS = ("none", "sham", "mco", "lcl")
+#: The operations that are surgery (candidates for the best variant and the published trends).
+SURGERY = ("mco", "lcl")
+
+
 @dataclass(frozen=True)
 class Variant:
     name: str  #: e.g. ``mco_8``; the key of its figures in ``summary.json``
-    operation: str  #: ``none`` | ``mco`` | ``lcl``
+    operation: str  #: ``none`` | ``sham`` | ``mco`` | ``lcl``
     size_mm: float  #: MCO: medial shift; LCL: graft length at the lateral cortex
     label: str
 
@@ -52,9 +58,10 @@ class Variant:
 def variants(path=None) -> list[Variant]:
     """The variants of ``data/surgical_variants.csv`` (columns name, operation, size_mm, label, source)."""
     tab = pd.read_csv(path or paths.DATA / "surgical_variants.csv")
-    bad = sorted(set(tab.operation) - {"none", "mco", "lcl"})
+    bad = sorted(set(tab.operation) - set(OPERATIONS))
     if bad:
-        raise ValueError(f"{path or 'data/surgical_variants.csv'}: unknown operation(s) {bad}; use none, mco or lcl")
+        raise ValueError(f"{path or 'data/surgical_variants.csv'}: unknown operation(s) {bad}; use "
+                         + ", ".join(OPERATIONS))
     return [Variant(r.name, r.operation, float(r.size_mm), r.label) for r in tab.itertuples()]
 
 
@@ -68,8 +75,9 @@ def edit_for(variant: Variant):
 
     def edit(segs, skin):
         axes = frame.plantar_frame(segs)
-        if variant.operation == "mco":
-            bones, new_skin, rep = surgery.mco(segs, skin, axes, surgery.MCOParams(shift_mm=variant.size_mm))
+        if variant.operation in ("mco", "sham"):
+            shift = variant.size_mm if variant.operation == "mco" else 0.0
+            bones, new_skin, rep = surgery.mco(segs, skin, axes, surgery.MCOParams(shift_mm=shift))
         else:
             bones, new_skin, rep = surgery.lcl(segs, skin, axes, surgery.LCLParams(graft_mm=variant.size_mm))
         spacing = 0.5 * float(segs["calcaneus"].edges_unique_length.mean())
@@ -288,9 +296,9 @@ def sweep(patient_folder, chosen: list[Variant], settings: Settings, folder, reu
 
 
 def best_variant(table: pd.DataFrame, criterion: str = "joint_von_mises_mean_kPa") -> str:
-    """The operation (not "no surgery") with the lowest ``criterion`` among those whose physics checks pass; ties
-    go to the first in the table. Raises if no operation qualifies."""
-    ops = table[(table.operation != "none") & table.checks_pass.astype(bool) & np.isfinite(table[criterion])]
+    """The operation (MCO or LCL: not no surgery, not the sham) with the lowest ``criterion`` among those whose
+    physics checks pass; ties go to the first in the table. Raises if no operation qualifies."""
+    ops = table[table.operation.isin(SURGERY) & table.checks_pass.astype(bool) & np.isfinite(table[criterion])]
     if not len(ops):
         raise ValueError(f"no operation passed its physics checks with a finite {criterion}")
     return str(ops[criterion].idxmin())
@@ -360,3 +368,20 @@ def published_trends(table: pd.DataFrame) -> pd.DataFrame:
         rows.append({"trend": trend, "source": source, "figure": col, "model": shown if tested else "not run",
                      "tested": bool(tested), "agrees": bool(agrees and tested)})
     return pd.DataFrame(rows).set_index("trend")
+
+
+def beyond_control(table: pd.DataFrame, figures: list[str]) -> pd.DataFrame:
+    """Per figure: the sham's change from no surgery (the pipeline's own, ``control``) and each operation's change,
+    and ``n_beyond_control``: how many operations change it by more than the sham does. Needs the rows ``none``
+    and ``sham``; without them every change is NaN and nothing counts as beyond the control."""
+    have = {"none", "sham"} <= set(table.index)
+    ops = [v for v in table.index if table.loc[v, "operation"] in SURGERY]
+    out = pd.DataFrame(index=pd.Index(figures, name="figure"))
+    base = table.loc["none", figures].astype(float) if have else pd.Series(np.nan, index=figures)
+    control = (table.loc["sham", figures].astype(float) - base) if have else pd.Series(np.nan, index=figures)
+    out["control"] = control
+    for v in ops:
+        out[v] = table.loc[v, figures].astype(float) - base
+    change = out[ops].abs().to_numpy(float) if ops else np.zeros((len(figures), 0))
+    out["n_beyond_control"] = (change > np.abs(control.to_numpy(float))[:, None]).sum(axis=1)
+    return out

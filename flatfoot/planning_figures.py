@@ -22,14 +22,14 @@ PANELS = (("peak_pressure_kPa", "peak plantar pressure", "kPa"),
           ("mearys_angle_deg_standing", "Meary's angle, standing", "deg"),
           ("joint_von_mises_mean_kPa", "talonavicular joint stress (mean von Mises)", "kPa"),
           ("calcaneal_pitch_deg_standing", "calcaneal pitch, standing", "deg"))
-COLOURS = {"none": "0.55", "mco": plt.cm.Blues, "lcl": plt.cm.Oranges}
+COLOURS = {"none": "0.55", "sham": "0.82", "mco": plt.cm.Blues, "lcl": plt.cm.Oranges}
 
 
 def _colours(table: pd.DataFrame) -> list:
     out = []
     for name, row in table.iterrows():
         c = COLOURS[row.operation]
-        if row.operation == "none":
+        if row.operation in ("none", "sham"):
             out.append(c)
             continue
         sizes = sorted(table.loc[table.operation == row.operation, "size_mm"])
@@ -38,8 +38,8 @@ def _colours(table: pd.DataFrame) -> list:
 
 
 def sweep(table: pd.DataFrame, path: str | Path, best: str | None = None, title: str | None = None) -> Path:
-    """Bars per variant (no surgery grey, MCOs blue, LCLs orange, darker for larger), the no-surgery value as a
-    dashed line, the best variant's label in bold; a variant that failed its physics checks is hatched."""
+    """Bars per variant (no surgery grey, the sham light grey, MCOs blue, LCLs orange, darker for larger), the
+    no-surgery value as a dashed line and the sham's band around it (the pipeline's own change) shaded, the best variant's label in bold; a variant that failed its physics checks is hatched."""
     panels = [p for p in PANELS if p[0] in table]
     ncol = 4
     nrow = int(np.ceil(len(panels) / ncol))
@@ -52,7 +52,11 @@ def sweep(table: pd.DataFrame, path: str | Path, best: str | None = None, title:
             if not ok:
                 bar.set_hatch("///")
         if "none" in table.index:
-            ax.axhline(float(table.loc["none", col]), color="0.3", lw=0.8, ls="--")
+            base = float(table.loc["none", col])
+            ax.axhline(base, color="0.3", lw=0.8, ls="--")
+            if "sham" in table.index and np.isfinite(table.loc["sham", col]):
+                d = abs(float(table.loc["sham", col]) - base)
+                ax.axhspan(base - d, base + d, color="0.85", alpha=0.6, lw=0, zorder=0)
         ax.set_title(name, fontsize=8)
         ax.set_ylabel(unit, fontsize=7)
         ax.set_xticks(x, table.label, rotation=60, ha="right", fontsize=6)

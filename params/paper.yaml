@@ -26,6 +26,7 @@ dt_s: 0.002
 t_end_s: 0.1
 ramp_s: 0.05
 step_check: true
-# 07_surgical_planning: the variants of data/surgical_variants.csv, each through chapters 1–3 and standing, two at once
-surgery_variants: ["none", "mco_4", "mco_8", "mco_12", "lcl_6", "lcl_8", "lcl_10"]
+# 07_surgical_planning: the variants of data/surgical_variants.csv (with the sham control), each through chapters 1–3
+# and standing, two at once
+surgery_variants: ["none", "sham", "mco_4", "mco_8", "mco_12", "lcl_6", "lcl_8", "lcl_10"]
 sweep_workers: 2

@@ -12,9 +12,9 @@ from flatfoot import booleans, levelset, planning, simplify, standing, volume
 from test_volume import _grid_box
 
 
-def test_the_variant_table_has_no_surgery_three_mcos_and_three_lcls():
+def test_the_variant_table_has_no_surgery_a_sham_three_mcos_and_three_lcls():
     vs = planning.variants()
-    assert [v.name for v in vs] == ["none", "mco_4", "mco_8", "mco_12", "lcl_6", "lcl_8", "lcl_10"]
+    assert [v.name for v in vs] == ["none", "sham", "mco_4", "mco_8", "mco_12", "lcl_6", "lcl_8", "lcl_10"]
     assert [v.size_mm for v in vs if v.operation == "mco"] == [4.0, 8.0, 12.0]
     assert [v.size_mm for v in vs if v.operation == "lcl"] == [6.0, 8.0, 10.0]
     assert planning.edit_for(vs[0]) is None and callable(planning.edit_for(vs[1]))
@@ -86,11 +86,12 @@ def test_joint_stress_of_a_uniform_compression_is_hookes_law(joint_block):
 
 
 def test_best_variant_is_the_lowest_among_operations_that_pass_their_checks():
-    t = pd.DataFrame({"operation": ["none", "mco", "mco", "lcl", "lcl"],
-                      "joint_von_mises_mean_kPa": [1.0, 5.0, 4.0, 2.0, 3.0],
-                      "checks_pass": [True, True, True, False, True]},
-                     index=["none", "mco_4", "mco_8", "lcl_6", "lcl_8"])
-    assert planning.best_variant(t) == "lcl_8"  # lcl_6 is lower but failed its checks; none is no operation
+    t = pd.DataFrame({"operation": ["none", "sham", "mco", "mco", "lcl", "lcl"],
+                      "joint_von_mises_mean_kPa": [1.0, 0.5, 5.0, 4.0, 2.0, 3.0],
+                      "checks_pass": [True, True, True, True, False, True]},
+                     index=["none", "sham", "mco_4", "mco_8", "lcl_6", "lcl_8"])
+    # lcl_6 is lower but failed its checks; no surgery and the sham are no operation
+    assert planning.best_variant(t) == "lcl_8"
     t.loc["lcl_8", "joint_von_mises_mean_kPa"] = np.nan
     assert planning.best_variant(t) == "mco_8"
     t["checks_pass"] = False
@@ -167,3 +168,52 @@ def test_a_variant_whose_pipeline_stops_is_a_row_naming_the_step_and_the_sweep_g
     with pytest.raises(ValueError, match="no operation"):
         planning.best_variant(table.assign(joint_von_mises_mean_kPa=np.nan))
     assert not (tmp_path / "mco_8" / "figures.json").exists()  # nothing half-written for a stopped variant
+
+
+@pytest.mark.parametrize("name", ["sham", "mco_12", "lcl_10"])
+def test_each_operation_on_the_phantom_leaves_one_clean_calcaneus_and_moves_only_what_it_should(phantom, name):
+    from flatfoot import frame, repair, segments
+
+    repaired = {n: repair.repair_surface(m, n)[0] for n, m in phantom.bones.items()}
+    segs = segments.build_segments(repaired, segments.segment_table())
+    v = {x.name: x for x in planning.variants()}[name]
+    bones, skin, rep = planning.edit_for(v)(segs, phantom.skin)
+    calc = bones["calcaneus"]
+    assert calc.is_watertight and calc.is_winding_consistent and calc.body_count == 1 and calc.volume > 0
+    assert rep["operation"] == v.operation and rep["rebuild_spacing_mm"] > 0
+    for n in ("tibia", "fibula", "talus"):  # the hindfoot above the calcaneus never moves
+        assert bones[n] is segs[n]
+    moved = {n for n in segs if n != "calcaneus" and not np.array_equal(bones[n].vertices, segs[n].vertices)}
+    axes = frame.plantar_frame(segs)
+    if v.operation in ("mco", "sham"):
+        assert moved == set()
+        # the joined bone keeps the two fragments' volume (the rebuild rounds the step at the cut a little)
+        assert calc.volume == pytest.approx(segs["calcaneus"].volume, rel=0.01)
+        shift = v.size_mm if v.operation == "mco" else 0.0
+        assert rep["shift_mm"] == shift
+        assert (calc.center_mass - segs["calcaneus"].center_mass) @ axes.medial == pytest.approx(
+            shift * rep["tuberosity_volume_mm3"] / segs["calcaneus"].volume, rel=0.05, abs=0.05)
+    else:
+        assert moved == set(segs) - {"tibia", "fibula", "talus", "calcaneus"}  # the whole forefoot turns
+        assert calc.volume > segs["calcaneus"].volume  # the graft adds bone
+    moved_skin = np.linalg.norm(skin.vertices - phantom.skin.vertices, axis=1) > 0
+    if v.operation == "sham":
+        assert not moved_skin.any()  # no shift: the skin stays exactly
+    else:
+        assert 0 < moved_skin.sum() < len(moved_skin)  # the skin follows locally, not everywhere
+
+
+def test_an_operations_change_counts_only_beyond_the_shams():
+    t = _sweep_table([30, 28, 26, 25, 29, 29, 29], [10, 9, 8, 7, 6, 5, 9.5])
+    sham = t.loc[["none"]].rename(index={"none": "sham"}).assign(operation="sham", joint_von_mises_mean_kPa=8.5,
+                                                                   medial_forefoot_share_pct=29.0)
+    t = pd.concat([t, sham])
+    got = planning.beyond_control(t, ["joint_von_mises_mean_kPa", "medial_forefoot_share_pct"])
+    assert got.loc["joint_von_mises_mean_kPa", "control"] == pytest.approx(-1.5)
+    assert got.loc["joint_von_mises_mean_kPa", "mco_8"] == pytest.approx(-2.0)
+    # joint stress: |change| > 1.5 for mco_8 (2), mco_12 (3), lcl_6 (4), lcl_8 (5); not mco_4 (1), lcl_10 (0.5)
+    assert got.loc["joint_von_mises_mean_kPa", "n_beyond_control"] == 4
+    # medial share, control −1: mco_4 (−2), mco_8 (−4), mco_12 (−5); the LCLs (−1) are not beyond it
+    assert got.loc["medial_forefoot_share_pct", "n_beyond_control"] == 3
+    without = planning.beyond_control(t.drop(index="sham"), ["joint_von_mises_mean_kPa"])
+    assert without.control.isna().all() and (without.n_beyond_control == 0).all()
