@@ -38,8 +38,11 @@ def _colours(table: pd.DataFrame) -> list:
 
 
 def sweep(table: pd.DataFrame, path: str | Path, best: str | None = None, title: str | None = None) -> Path:
-    """Bars per variant (no surgery grey, the sham light grey, MCOs blue, LCLs orange, darker for larger), the
-    no-surgery value as a dashed line and the sham's band around it (the pipeline's own change) shaded, the best variant's label in bold; a variant that failed its physics checks is hatched."""
+    """One panel per figure of merit: each variant a marker on a stem from the no-surgery value (dashed line), so
+    that the changes show at their own scale (the axis is not drawn from zero); no surgery grey, the sham light
+    grey, MCOs blue, LCLs orange (darker for larger); the sham's change shaded as a band around the dashed line;
+    the best variant's label in bold; a variant that failed its physics checks drawn hollow, one that stopped
+    left out."""
     panels = [p for p in PANELS if p[0] in table]
     ncol = 4
     nrow = int(np.ceil(len(panels) / ncol))
@@ -47,16 +50,22 @@ def sweep(table: pd.DataFrame, path: str | Path, best: str | None = None, title:
     colours = _colours(table)
     x = np.arange(len(table))
     for ax, (col, name, unit) in zip(axes.ravel(), panels):
-        bars = ax.bar(x, table[col].to_numpy(float), color=colours, edgecolor="k", lw=0.4)
-        for bar, ok in zip(bars, table.checks_pass.astype(bool)):
-            if not ok:
-                bar.set_hatch("///")
-        if "none" in table.index:
-            base = float(table.loc["none", col])
-            ax.axhline(base, color="0.3", lw=0.8, ls="--")
+        y = table[col].to_numpy(float)
+        base = float(table.loc["none", col]) if "none" in table.index else np.nan
+        if np.isfinite(base):
+            ax.axhline(base, color="0.3", lw=0.8, ls="--", zorder=1)
             if "sham" in table.index and np.isfinite(table.loc["sham", col]):
                 d = abs(float(table.loc["sham", col]) - base)
-                ax.axhspan(base - d, base + d, color="0.85", alpha=0.6, lw=0, zorder=0)
+                ax.axhspan(base - d, base + d, color="0.85", alpha=0.7, lw=0, zorder=0)
+        for xi, yi, c, ok in zip(x, y, colours, table.checks_pass.astype(bool)):
+            if not np.isfinite(yi):
+                continue
+            if np.isfinite(base):
+                ax.plot([xi, xi], [base, yi], color=c, lw=1.5, zorder=2)
+            ax.scatter([xi], [yi], s=30, zorder=3, edgecolors=c if not ok else "k", linewidths=0.6,
+                       facecolors="none" if not ok else [c])
+        if np.all(y[np.isfinite(y)] == 0):
+            ax.text(0.5, 0.8, "0 in every variant", transform=ax.transAxes, ha="center", fontsize=7, color="0.3")
         ax.set_title(name, fontsize=8)
         ax.set_ylabel(unit, fontsize=7)
         ax.set_xticks(x, table.label, rotation=60, ha="right", fontsize=6)
@@ -64,6 +73,7 @@ def sweep(table: pd.DataFrame, path: str | Path, best: str | None = None, title:
             if v == best:
                 lab.set_fontweight("bold")
         ax.tick_params(axis="y", labelsize=6)
+        ax.margins(y=0.25)
     for ax in axes.ravel()[len(panels):]:
         ax.axis("off")
     if title:
