@@ -85,9 +85,9 @@ def closed_level_set(field: np.ndarray, origin: np.ndarray, spacing: float) -> t
 def rebuild(mesh: trimesh.Trimesh, spacing_mm: float, pad_mm: float = 2.0) -> trimesh.Trimesh:
     """A clean closed surface of the solid ``mesh`` encloses: the zero level set of its signed distance on a grid of
     ``spacing_mm`` (inside by exact column parity; distance to surface samples, exact within two spacings of the
-    surface, where the level set is placed). For a solid joined by booleans,
-    whose cut faces are slivers and steps that simplification cannot always keep untangled. Smooth parts move by
-    a small fraction of the spacing; sharp edges and corners are rounded by about the spacing."""
+    surface, where the level set is placed). For a solid joined by booleans, whose cut faces are slivers and steps
+    that simplification cannot always keep untangled. Smooth parts move by a small fraction of the spacing; sharp
+    edges and corners are rounded by about the spacing."""
     import pyvista as pv  # noqa: PLC0415
 
     from .proximity import grid_inside, polydata  # noqa: PLC0415
