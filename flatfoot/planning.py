@@ -1,8 +1,9 @@
 """Surgical planning (issue 8 §2–5): the PTT flatfoot, the operations as variants of the whole pipeline, the sweep.
 
 A variant is one operation of ``data/surgical_variants.csv`` (no surgery, MCO by a medial shift, LCL by a graft
-length, and a sham: the MCO's cut with no shift, a control for what re-running chapters 1–3 alone changes). :func:`run_variant` applies it as a geometry edit to the patient's repaired surfaces (:mod:`surgery`,
-through :func:`surfaces.prepare_surfaces`'s ``edit`` hook) and then runs chapters 1–3 unchanged — joint gaps, skin
+length, and a sham: the MCO's cut with no shift, a control for what re-running chapters 1–3 alone changes).
+:func:`run_variant` applies it as a geometry edit to the patient's repaired surfaces (:mod:`surgery`, through
+:func:`surfaces.prepare_surfaces`'s ``edit`` hook) and then runs chapters 1–3 unchanged — joint gaps, skin
 clearance, simplification, connective tissue placed by the same rules (so attachments follow the moved fragments),
 the volume mesh — and chapter 5's standing on the flatfoot (:func:`ptt_params`). Each variant gives one row of
 figures (:func:`variant_figures`): plantar pressure, medial / lateral forefoot share, midfoot contact, arch
@@ -34,7 +35,7 @@ class VariantError(RuntimeError):
 
 
 @contextmanager
-def _step(variant: "Variant", what: str):
+def _step(variant: Variant, what: str):
     try:
         yield
     except Exception as exc:  # any step's refusal (surfaces, rules, TetGen, solver) ends this variant only
@@ -98,9 +99,9 @@ def ptt_params(base: standing.StandingParams, groups: list[str], tendons, path=N
     ptt = pd.read_csv(path or paths.DATA / "ptt_flatfoot.csv")
     present = {g.split("@")[1] for g in set(groups) if "@" in g}
     stab, ten = ptt[ptt.kind == "stabiliser"], ptt[ptt.kind == "tendon"]
-    params = replace(base,
-                     stabiliser_stiffness=tuple((r.name, float(r.scale)) for r in stab.itertuples() if r.name in present),
-                     tendon_force_scale=tuple((r.name, float(r.scale)) for r in ten.itertuples() if r.name in tendons))
+    params = replace(
+        base, stabiliser_stiffness=tuple((r.name, float(r.scale)) for r in stab.itertuples() if r.name in present),
+        tendon_force_scale=tuple((r.name, float(r.scale)) for r in ten.itertuples() if r.name in tendons))
     missing = sorted(set(stab.name) - present) + sorted(set(ten.name) - set(tendons))
     return params, missing
 

@@ -77,7 +77,8 @@ def mco(bones: dict[str, trimesh.Trimesh], skin: trimesh.Trimesh, axes: FootAxes
     new_skin = trimesh.Trimesh(sv + np.outer(w * p.shift_mm, axes.medial), skin.faces, process=False)
     report = {"shift_mm": p.shift_mm, "cut_point_mm": point, "cut_normal": n,
               "tuberosity_volume_mm3": float(posterior.volume), "anterior_volume_mm3": float(anterior.volume),
-              "volume_change_pct": 100 * (joined.volume / calc.volume - 1), "moved_skin_vertices": int((w * p.shift_mm > 0).sum())}
+              "volume_change_pct": 100 * (joined.volume / calc.volume - 1),
+              "moved_skin_vertices": int((w * p.shift_mm > 0).sum())}
     return out, new_skin, report
 
 
