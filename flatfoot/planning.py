@@ -155,32 +155,27 @@ class Settings:
 
 
 def variant_figures(sm, mesh, bones, final, hist, tendons, axes) -> dict:
-    """One row of the sweep: the standing checks, plantar figures, arch metrics loaded and the talonavicular
-    joint stress of the end state ``final`` of the model ``sm`` on ``mesh`` (built from ``bones``)."""
+    """One row of the sweep: chapter 5's key figures (:func:`standing.key_figures`) with the midfoot contact area
+    and the medial / lateral forefoot shares, the arch metrics unloaded and loaded, the talonavicular joint stress,
+    and whether issue 7's physics checks hold, for the end state ``final`` of the model ``sm`` on ``mesh`` (built
+    from ``bones``)."""
     res = standing.plantar_result(sm, final, axes.long)
     c = standing.checks(sm, final, hist)
     rest = integrate.initial_state(sm.model)
     unloaded = arch.arch_metrics(bones, axes, standing.ground_height_mm(sm, rest, axes.origin))
     loaded = arch.arch_metrics(arch.loaded(bones, mesh.nodes_mm, final.u * 1e3), axes,
                                standing.ground_height_mm(sm, final, axes.origin))
-    fore = res["regions"]["forefoot"]
+    row = standing.key_figures(c, res)
     medial = res["medial_forefoot_share_pct"]
-    row = {"peak_pressure_kPa": res["summary"]["peak_pressure_kPa"],
-           "contact_area_cm2": res["summary"]["contact_area_cm2"],
-           "midfoot_contact_area_cm2": res["regions"]["midfoot"]["contact_area_cm2"],
-           "midfoot_share_pct": float(res["regions"]["midfoot"]["share_pct"]),
-           "rearfoot_share_pct": float(res["regions"]["rearfoot"]["share_pct"]),
-           "forefoot_share_pct": float(fore["share_pct"]),
-           "medial_forefoot_share_pct": medial, "lateral_forefoot_share_pct": float(fore["share_pct"]) - medial,
-           "arch_index": res["arch_index"]}
+    row.update(midfoot_contact_area_cm2=res["regions"]["midfoot"]["contact_area_cm2"],
+               medial_forefoot_share_pct=medial, lateral_forefoot_share_pct=row["forefoot_share_pct"] - medial)
     row.update({f"{k}_unloaded": v for k, v in unloaded.items()})
     row.update({f"{k}_standing": v for k, v in loaded.items()})
     row["navicular_drop_mm"] = unloaded["navicular_height_mm"] - loaded["navicular_height_mm"]
     row.update(joint_stress(sm, mesh, final.u))
-    row.update({"force_balance_error_pct": c["force_balance_error_pct"],
-                "reaction_balance_error_pct": c["reaction_balance_error_pct"], "finite": c["finite"],
-                "kinetic_decays": c["kinetic_decays"]})
-    row["checks_pass"] = bool(c["force_balance_error_pct"] < 0.5 and c["reaction_balance_error_pct"] < 0.5
+    row.update(finite=c["finite"], kinetic_decays=c["kinetic_decays"])
+    # issue 7: contact force and shank reaction each balance within 0.5 %, no NaN, kinetic energy decays
+    row["checks_pass"] = bool(c["force_balance_error_pct"] <= 0.5 and c["reaction_balance_error_pct"] <= 0.5
                               and c["finite"] and c["kinetic_decays"])
     return row
 
