@@ -149,6 +149,34 @@ def resolve_gaps(meshes: dict[str, trimesh.Trimesh], min_gap_mm: float = 1.0, ma
                               {n: float(s.max()) for n, s in shift.items()})
 
 
+def restore_volumes(meshes: dict[str, trimesh.Trimesh], volumes: dict[str, float], clear_of_mm: float,
+                    ramp_mm: float = 1.5) -> dict[str, trimesh.Trimesh]:
+    """Give each closed surface back its volume in ``volumes`` (mm³) without moving it near another surface.
+
+    :func:`resolve_gaps` re-opens the joint gaps of simplified bones by moving their contact faces inward, so
+    each bone loses a little volume (0.3 % of the default foot's bone volume). Here every bone is offset
+    along its normals (:func:`simplify.restore_volume`) with a weight that is 0 on vertices closer than
+    ``clear_of_mm`` to any other surface and rises smoothly to 1 over the next ``ramp_mm``: the gaps just
+    opened stay as they are, and the volume comes back on the free surface, where the offset is a few
+    hundredths of a millimetre.
+    """
+    from . import simplify  # noqa: PLC0415
+
+    margin = clear_of_mm + ramp_mm
+    near = {n: np.full(len(m.vertices), np.inf) for n, m in meshes.items()}
+    for a, b in _near_pairs(meshes, margin):
+        for p, q in ((a, b), (b, a)):
+            close = proximity.near_box(meshes[p].vertices, meshes[q].bounds, margin)
+            if close.any():
+                d = proximity.signed_gap(meshes[p].vertices[close], meshes[q])
+                near[p][close] = np.minimum(near[p][close], d)
+    out = {}
+    for n, m in meshes.items():
+        t = np.clip((near[n] - clear_of_mm) / ramp_mm, 0.0, 1.0)
+        out[n] = simplify.restore_volume(m, volumes[n], weight=t * t * (3 - 2 * t)) if n in volumes else m
+    return out
+
+
 def ensure_clearance(skin: trimesh.Trimesh, bones: dict[str, trimesh.Trimesh], clearance_mm: float = 1.0,
                      max_iter: int = 15, smooth_passes: int = 3, tol_mm: float = 0.02,
                      relax: float = 1.2) -> tuple[trimesh.Trimesh, dict]:
@@ -268,23 +296,35 @@ def carve_pair(a: trimesh.Trimesh, b: trimesh.Trimesh, gap_mm: float, spacing_mm
 
 
 def carve_gaps(meshes: dict[str, trimesh.Trimesh], min_gap_mm: float = 1.0, spacing_mm: float = 0.25,
-               margin_mm: float = 0.2, verbose: bool = False) -> tuple[dict[str, trimesh.Trimesh], GapReport]:
-    """:func:`carve_pair` for every pair closer than ``min_gap_mm`` (``margin_mm`` covers the grid error)."""
-    current = {n: m.copy() for n, m in meshes.items()}
+               margin_mm: float = 0.2, verbose: bool = False, axes=None) -> tuple[dict[str, trimesh.Trimesh], GapReport]:
+    """:func:`carve_pair` for every pair closer than ``min_gap_mm`` (``margin_mm`` covers the grid error).
+
+    ``axes`` (a :class:`frame.FootAxes`, optional): carve on grids aligned with the foot's own axes instead of the
+    scan's, so that the carved volumes do not depend on how the foot lies in the scanner (on grids aligned with
+    the scan, a rotated copy of the default foot lost 10.8 % of its lateral cuneiform instead of 8.7 %)."""
+    def local(m):
+        return m if axes is None else trimesh.Trimesh(axes.local(m.vertices), m.faces, process=False)
+
+    current = {n: local(m) for n, m in meshes.items()}
     target = min_gap_mm + margin_mm
     before_pairs = pair_gaps(current, target + 2.0)
+    carved = set()
     for (a, b), _ in sorted(before_pairs.items(), key=lambda kv: kv[1]):
         g_now = proximity.min_gap(current[a], current[b], margin=target + 2.0)
         if g_now >= min_gap_mm:
             continue
         current[a], current[b] = carve_pair(current[a], current[b], target, spacing_mm)
+        carved |= {a, b}
         if verbose:
             g_new = proximity.min_gap(current[a], current[b], margin=target + 2.0)
             print(f"  carved {a} | {b}: {g_now:.2f} → {g_new:.2f} mm", flush=True)
+    after = min(pair_gaps(current, target + 2.0).values(), default=np.inf)
+    current = {n: (meshes[n].copy() if n not in carved else m if axes is None
+                   else trimesh.Trimesh(axes.to_world(m.vertices), m.faces, process=False))
+               for n, m in current.items()}
     for n, m in current.items():
         if m.body_count != 1 or not m.is_watertight:
             raise ValueError(f"carving the joint gaps split or opened '{n}' ({m.body_count} pieces)")
-    after = min(pair_gaps(current, target + 2.0).values(), default=np.inf)
     moved = {n: int((proximity.signed_gap(meshes[n].vertices, current[n]) > 1e-6).sum()) for n in meshes}
     return current, GapReport(0, min(before_pairs.values(), default=np.inf), after, moved,
                               {n: float(proximity.signed_gap(meshes[n].vertices, current[n]).max()) for n in meshes})

@@ -35,7 +35,8 @@ def signed_gap(points: np.ndarray, mesh: trimesh.Trimesh | pv.PolyData) -> np.nd
     return d
 
 
-def _near(points: np.ndarray, bounds: np.ndarray, margin: float) -> np.ndarray:
+def near_box(points: np.ndarray, bounds: np.ndarray, margin: float) -> np.ndarray:
+    """Which ``points`` lie inside the axis-aligned box ``bounds`` (2×3) grown by ``margin`` on every side."""
     return np.all((points >= bounds[0] - margin) & (points <= bounds[1] + margin), axis=1)
 
 
@@ -47,7 +48,7 @@ def min_gap(a: trimesh.Trimesh, b: trimesh.Trimesh, margin: float = 10.0) -> flo
     """
     best = np.inf
     for p, q in ((a, b), (b, a)):
-        near = _near(p.vertices, q.bounds, margin)
+        near = near_box(p.vertices, q.bounds, margin)
         if near.any():
             best = min(best, float(signed_gap(p.vertices[near], q).min()))
     return best if best <= margin else np.inf

@@ -30,19 +30,28 @@ def decimate(mesh: trimesh.Trimesh, target_vertices: int) -> trimesh.Trimesh:
     return out
 
 
-def restore_volume(mesh: trimesh.Trimesh, volume: float, rounds: int = 3) -> trimesh.Trimesh:
+def restore_volume(mesh: trimesh.Trimesh, volume: float, rounds: int = 3,
+                   weight: np.ndarray | None = None) -> trimesh.Trimesh:
     """Offset a closed surface along its vertex normals by the uniform distance that gives it ``volume``.
 
     Quadric edge collapse replaces curved patches by chords, so a simplified convex bone encloses less
     than its source (up to 10 % for a 60-node toe). A uniform normal offset δ ≈ ΔV / area undoes that
     bias without changing the shape; a few rounds absorb the curvature term.
+
+    ``weight`` (per vertex, 0–1, optional) scales the offset: vertices of weight 0 stay where they are, and
+    δ ≈ ΔV / Σ wᵢ Aᵢ over the vertex areas Aᵢ (a third of the adjacent faces' areas).
     """
     out = mesh.copy()
+    w = np.ones(len(mesh.vertices)) if weight is None else np.asarray(weight, dtype=float)
     for _ in range(rounds):
-        delta = (volume - out.volume) / out.area
+        vertex_area = np.bincount(out.faces.ravel(), np.repeat(out.area_faces / 3, 3), len(out.vertices))
+        active = float(w @ vertex_area)
+        if active <= 0:
+            break
+        delta = (volume - out.volume) / active
         if abs(delta) < 1e-9:
             break
-        out = trimesh.Trimesh(out.vertices + delta * out.vertex_normals, out.faces, process=False)
+        out = trimesh.Trimesh(out.vertices + delta * w[:, None] * out.vertex_normals, out.faces, process=False)
     return out
 
 

@@ -5,7 +5,8 @@ envelope when no skin is given (:mod:`envelope`) → group bones into segments
 (:mod:`segments`) → trim the shank a little above the cut → open joint gaps by carving along the
 offset bisector (:func:`gaps.carve_gaps`) → guarantee soft tissue under the skin → simplify toward the
 node budget (:mod:`simplify`) → restore the small losses of gap and clearance on the simplified
-surfaces by moving vertices (:func:`gaps.resolve_gaps`) → cut the shank on one plane with conforming
+surfaces by moving vertices (:func:`gaps.resolve_gaps`), and the volume this costs on the free surface
+(:func:`gaps.restore_volumes`) → cut the shank on one plane with conforming
 caps (:mod:`shank`) → checks and a report per surface.
 """
 
@@ -35,6 +36,7 @@ class SurfaceParams:
     max_hausdorff_mm: float = 1.0  #: a surface simplified farther than this from its source gets more nodes
     carve_margin_mm: float = 0.05  #: carve this much wider than the gap (the vertex step closes the rest)
     max_outside_fraction: float = 0.5  #: a bone with more of its surface outside the skin is refused
+    volume_clear_margin_mm: float = 0.5  #: volume restored after gap repair only this far beyond the gap
 
 
 @dataclass
@@ -133,7 +135,7 @@ def prepare_surfaces(patient: Patient, params: SurfaceParams | None = None, verb
                                                           * axes.up, cap=False)
     trimmed_skin.merge_vertices()
     before_nodes = sum(len(m.vertices) for m in segs.values()) + len(trimmed_skin.vertices)
-    gapped, gap_rep = gaps.carve_gaps(segs, params.min_gap_mm, margin_mm=params.carve_margin_mm)
+    gapped, gap_rep = gaps.carve_gaps(segs, params.min_gap_mm, margin_mm=params.carve_margin_mm, axes=axes)
     _log(f"joint gaps: {gap_rep.min_gap_before_mm:.2f} → {gap_rep.min_gap_after_mm:.2f} mm", t0, verbose)
     cleared, clear_rep = gaps.ensure_clearance(trimmed_skin, gapped, params.min_skin_clearance_mm)
     _log(f"skin clearance: {clear_rep['min_clearance_before_mm']:.2f} → {clear_rep['min_clearance_after_mm']:.2f} mm",
@@ -146,6 +148,9 @@ def prepare_surfaces(patient: Patient, params: SurfaceParams | None = None, verb
     _log(f"simplified to {sum(len(m.vertices) for m in simple.values())} nodes", t0, verbose)
     bones_s = {n: m for n, m in simple.items() if n != "skin"}
     bones_s, gap_rep2 = gaps.resolve_gaps(bones_s, params.min_gap_mm)
+    # re-opening the gaps cost volume at the contacts; give it back on the free surface
+    bones_s = gaps.restore_volumes(bones_s, {n: abs(m.volume) for n, m in gapped.items()},
+                                   params.min_gap_mm + params.volume_clear_margin_mm)
     skin_s, clear_rep2 = gaps.ensure_clearance(simple["skin"], bones_s, params.min_skin_clearance_mm)
     _log(f"after simplification: gap {gap_rep2.min_gap_after_mm:.2f} mm, clearance "
          f"{clear_rep2['min_clearance_after_mm']:.2f} mm", t0, verbose)

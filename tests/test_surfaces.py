@@ -79,6 +79,35 @@ def test_gap_resolution_opens_an_overlap_and_splits_it_by_volume():
     assert out["big"].is_watertight and out["small"].is_watertight
 
 
+def test_volume_lost_to_gap_repair_comes_back_away_from_the_gap():
+    """gaps.restore_volumes: each sphere regains its volume to 1e-6, nothing within the clear zone moves, the gap holds,
+    and the offset elsewhere is the uniform one a sphere needs (ΔV over the free area)."""
+    big = trimesh.creation.icosphere(subdivisions=4, radius=6.0)
+    small = trimesh.creation.icosphere(subdivisions=4, radius=3.0)
+    small.apply_translation([8.0, 0, 0])
+    volumes = {"big": big.volume, "small": small.volume}
+    opened, _ = gaps.resolve_gaps({"big": big, "small": small}, min_gap_mm=1.0)
+    lost = 1 - opened["big"].volume / big.volume
+    assert lost > 0.005  # the repair cost the big sphere some volume
+    gap = proximity.min_gap(opened["big"], opened["small"])
+    out = gaps.restore_volumes(opened, volumes, clear_of_mm=1.5, ramp_mm=1.5)
+    for n in out:
+        assert out[n].volume == pytest.approx(volumes[n], rel=1e-6)
+        assert out[n].is_watertight
+    d = proximity.signed_gap(opened["big"].vertices, opened["small"])
+    still = d < 1.5
+    assert still.sum() > 10
+    assert np.abs(out["big"].vertices[still] - opened["big"].vertices[still]).max() == 0.0
+    assert proximity.min_gap(out["big"], out["small"]) == pytest.approx(gap, abs=1e-9)
+    # far side of the big sphere: moved outward along the normal by about ΔV / free area
+    far = opened["big"].vertices[:, 0] < -3
+    radial = np.linalg.norm(out["big"].vertices[far], axis=1) - np.linalg.norm(opened["big"].vertices[far], axis=1)
+    free = (d >= 3.0)
+    vertex_area = np.bincount(opened["big"].faces.ravel(), np.repeat(opened["big"].area_faces / 3, 3))
+    expect = (volumes["big"] - opened["big"].volume) / vertex_area[free].sum()
+    assert radial.min() > 0 and radial.mean() == pytest.approx(expect, rel=0.1)
+
+
 @pytest.mark.parametrize("which", ["default", "phantom"])
 def test_shank_cut_caps_conform_and_do_not_overlap(which, request):
     from flatfoot import frame, shank

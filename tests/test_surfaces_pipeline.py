@@ -107,33 +107,32 @@ def test_a_moved_copy_in_metres_meets_the_same_criteria(phantom, phantom_result,
     _same_result(phantom_result, r, volume_tol_pct=0.5, node_tol=0.05)
 
 
-GEOMETRIC = ["all surfaces closed and manifold", "smallest gap between bones (mm)",
-             "smallest bone-to-skin clearance (mm)", "intersecting faces (exact test)", "shank cap overlap or gap (mm²)",
-             "surface nodes vs budget (%)"]
+PAPER = surfaces.SurfaceParams(surface_node_budget=5500, skin_node_weight=0.2)  # params/paper.yaml's chapter 1
 
 
 def _prepare(folder: str):
-    return surfaces.prepare_surfaces(load_patient(folder), CI, verbose=False)
+    return surfaces.prepare_surfaces(load_patient(folder), PAPER, verbose=False)
 
 
 @pytest.mark.slow
 def test_default_foot_moved_and_in_metres_matches_the_default_foot(default_patient, tmp_path):
-    """The default foot and a rotated, translated copy given in metres: both meshable, same surfaces.
+    """The default foot and a rotated, translated copy given in metres, at the paper profile: both meet every
+    criterion of issue 3, with the same surfaces.
 
-    The joint gaps are carved on a grid aligned with the scan's axes, so a small bone's carved volume
-    depends on its orientation by about the grid spacing times its contact area: measured 8.7 % vs
-    10.8 % for the lateral cuneiform (4 cm³). Volumes are compared with that tolerance.
+    The joint gaps are carved on grids aligned with the foot's own axes, so the carved volumes do not depend on
+    the pose (on grids aligned with the scan the lateral cuneiform lost 8.7 % in one pose and 10.8 % in the other).
+    What remains is round-off, and simplification taking a surface one step finer in one pose than the other.
     """
     moved_folder = write_copy(default_patient, tmp_path / "moved_m", rigid(), unit="m", per_mm=1e-3)
     pending = in_background(_prepare, str(moved_folder))  # the two runs side by side, one per core
-    base = surfaces.prepare_surfaces(default_patient, CI, verbose=False)
+    base = surfaces.prepare_surfaces(default_patient, PAPER, verbose=False)
     r = pending.result()
     for result in (base, r):
-        checks = surfaces.acceptance(result, CI).loc[GEOMETRIC]
-        assert checks["met"].all(), checks.to_string()
-    _same_result(base, r, volume_tol_pct=2.5, node_tol=0.05)
-    assert r.summary["total_bone_volume_change_pct"] == pytest.approx(base.summary["total_bone_volume_change_pct"],
-                                                                      abs=0.5)
+        checks = surfaces.acceptance(result, PAPER)
+        assert checks["met"].all(), checks[~checks["met"]].to_string()
+    _same_result(base, r, volume_tol_pct=0.5, node_tol=0.05)
+    for key in ("total_bone_volume_change_pct", "carving_volume_change_pct", "max_volume_change_pct"):
+        assert r.summary[key] == pytest.approx(base.summary[key], abs=0.01), key
 
 
 # --- bad inputs (issue 3, item 9) -------------------------------------------------------------------------
@@ -194,7 +193,8 @@ def test_a_bones_only_folder_gets_a_generated_envelope(phantom, tmp_path):
     assert p.skin is None
     r = surfaces.prepare_surfaces(p, CI, verbose=False)
     assert r.summary["envelope_generated"]
-    checks = surfaces.acceptance(r, CI).loc[GEOMETRIC]
+    # all but Hausdorff: at the ci budget the generated envelope (built fine) is simplified 1.9 mm from its source
+    checks = surfaces.acceptance(r, CI).drop("largest Hausdorff distance of simplification (mm)")
     assert checks["met"].all(), checks.to_string()
     pads = envelope.tissue_table()
     axes = frame.foot_axes(r.bones)
