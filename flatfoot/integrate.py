@@ -374,7 +374,9 @@ def static_equilibrium(model: Model, backend: str | None = None) -> State:
 
     Unknowns: the free displacements, the contact forces and the ground height; the constrained DOFs
     take their prescribed values at t = 0. Contact is solved on the condensed flexibility G = P K_ff⁻¹ Pᵀ
-    with an active-set iteration on [f_A, z_g].
+    with an active-set iteration on [f_A, z_g]. Only the columns of G of nodes that are or were active are
+    formed (one solve each; the activity test needs G f, and f is zero off the active set), so the cost
+    grows with the contact patch, not with the number of candidate nodes.
     """
     n, c = model.n_dof, model.constraints.dofs
     free = np.setdiff1d(np.arange(n), c)
@@ -394,33 +396,45 @@ def static_equilibrium(model: Model, backend: str | None = None) -> State:
         u[free] = u0
     else:
         P = _normal_selection(model, free)
-        G, Zt = flexibility(factor, P, keep_Z=True)
-        if lin is not None:
-            Zt, G = _project_contact(lin, Zt, G, P)
+        PT = P.T.tocsc()
+
+        def projected(z):  # Z̃ = (I − Y Q⁻¹ A_fᵀ) Z under general constraints (see _project_contact)
+            return z if lin is None else z - lin.Y @ (lin.Q_inv @ (lin.A_f.T @ z))
+
+        n_cand = P.shape[0]
+        column = np.full(n_cand, -1)  # where each candidate's column of G is kept, -1 if not formed yet
+        G_cols = np.zeros((n_cand, 0))
         k, F = model.contact.k_N_per_m, model.ground.force_N
         x0 = model.nodes[model.contact.nodes] @ model.ground.normal + P @ u0
         active = x0 <= x0.min() + 1e-3
         for _ in range(200):
             idx = np.flatnonzero(active)
+            new = idx[column[idx] < 0]
+            if len(new):
+                Z = factor.solve(PT[:, new].toarray()).reshape(len(free), len(new))
+                column[new] = G_cols.shape[1] + np.arange(len(new))
+                G_cols = np.hstack([G_cols, P @ projected(Z)])
+            G_a = G_cols[:, column[idx]]  # G[:, idx]
             na = len(idx)
             A = np.zeros((na + 1, na + 1))
-            A[:na, :na] = G[np.ix_(idx, idx)]
+            A[:na, :na] = 0.5 * (G_a[idx] + G_a[idx].T)
             A[np.arange(na), np.arange(na)] += 1.0 / k[idx]
             A[:na, na] = -1.0
             A[na, :na] = 1.0
             sol = np.linalg.solve(A, np.append(-x0[idx], F))
             f = np.zeros(len(k))
             f[idx], z_g = sol[:na], sol[na]
-            new = (z_g - x0 - G @ f) > 0
-            if np.array_equal(new, active):
+            now = (z_g - x0 - G_a @ f[idx]) > 0
+            if np.array_equal(now, active):
                 break
-            active = new
+            active = now
         else:
             raise RuntimeError("static contact active set did not settle in 200 iterations")
-        u[free] = u0 + f @ Zt
+        z_f = factor.solve(PT @ f)  # K_ff⁻¹ Pᵀ f
+        u[free] = u0 + projected(z_f[:, None])[:, 0]
         state.ground_z, state.contact_f = float(z_g), f
         if L is not None:
-            L = L - lin.Q_inv @ (lin.AtZ @ f)
+            L = L - lin.Q_inv @ (lin.A_f.T @ z_f)
     state.reactions = (K[c] @ u - model.f_ext[c]) if len(c) else np.zeros(0)
     if L is not None:
         state.linear_L = L
