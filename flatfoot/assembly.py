@@ -12,7 +12,7 @@ node coordinates, so they are assembled once per material ("partial" matrices); 
     K_ela = Σ_i λ_i J_λ^i + μ_i J_μ^i          (eq. 1)
     K_vis = Σ_i λ_vis,i J_λ^i + μ_vis,i J_μ^i  (eq. 2)
 
-are a few vector operations on the shared CSR data array, which makes attenuating a ligament cheap.
+are a few vector operations on shared block data, which makes attenuating a ligament cheap.
 Everything is vectorised over elements; SI units (nodes in metres).
 """
 
@@ -135,24 +135,42 @@ def build_pattern(tets: np.ndarray, n_nodes: int) -> Pattern:
 
 @dataclass
 class PartialMatrices:
-    """Per-material connection matrices J_λ^i, J_μ^i and unit-density inertia, on one shared pattern."""
+    """Per-material connection matrices J_λ^i, J_μ^i and unit-density inertia, on one shared pattern.
+
+    Kept as 3 × 3 block data (``n_blocks`` blocks): J_λ^i's blocks, the Laplacian-like scalars Σ V g_p·g_q that
+    give J_μ^i = (J_λ^i)ᵀ-per-block + (Σ V g_p·g_q) I₃, and the unit inertia scalars. A combination such as K_ela is
+    summed in block form and gathered into CSR order once (:meth:`Pattern.csr_data`).
+    """
 
     pattern: Pattern
     names: list[str]
-    J_lambda: dict[str, np.ndarray]  #: CSR data arrays
-    J_mu: dict[str, np.ndarray]
-    M_unit: dict[str, np.ndarray]  #: consistent inertia with density 1
+    J_lambda_blocks: dict[str, np.ndarray]  #: (n_blocks, 3, 3)
+    lap_blocks: dict[str, np.ndarray]  #: (n_blocks,) Σ_e V g_p·g_q
+    mass_blocks: dict[str, np.ndarray]  #: (n_blocks,) consistent inertia with density 1 (times I₃)
     m_unit: dict[str, np.ndarray]  #: lumped nodal mass with density 1, (n_nodes,)
     volume: dict[str, float]  #: total volume per material (m³)
 
+    def J_lambda(self, name: str) -> sp.csr_matrix:
+        """J_λ of material ``name``."""
+        return self._combine({name: (1.0, 0.0)})
+
+    def J_mu(self, name: str) -> sp.csr_matrix:
+        """J_μ of material ``name``."""
+        return self._combine({name: (0.0, 1.0)})
+
     def _combine(self, coef: dict[str, tuple[float, float]]) -> sp.csr_matrix:
-        data = np.zeros(self.pattern.nnz)
+        """Σ_i a_i J_λ^i + b_i J_μ^i for ``coef`` = {name: (a_i, b_i)}."""
+        blocks = np.zeros((self.pattern.n_blocks, 3, 3))
+        lap = np.zeros(self.pattern.n_blocks)
         for name, (a, b) in coef.items():
+            J = self.J_lambda_blocks[name]
             if a:
-                data += a * self.J_lambda[name]
+                blocks += a * J
             if b:
-                data += b * self.J_mu[name]
-        return self.pattern.matrix(data)
+                blocks += b * J.transpose(0, 2, 1)
+                lap += b * self.lap_blocks[name]
+        blocks += lap[:, None, None] * np.eye(3)
+        return self.pattern.matrix(self.pattern.csr_data(blocks))
 
     def K_ela(self, materials: dict[str, Material]) -> sp.csr_matrix:
         """Eq. 1: Σ_i λ_i J_λ^i + μ_i J_μ^i (N/m)."""
@@ -164,10 +182,8 @@ class PartialMatrices:
 
     def M(self, materials: dict[str, Material]) -> sp.csr_matrix:
         """Consistent inertia matrix Σ_i ρ_i M^i (kg): (ρV/20)(1 + δ_pq) I₃ per element."""
-        data = np.zeros(self.pattern.nnz)
-        for n in self.names:
-            data += materials[n].density_kg_m3 * self.M_unit[n]
-        return self.pattern.matrix(data)
+        mass = sum(materials[n].density_kg_m3 * self.mass_blocks[n] for n in self.names)
+        return self.pattern.matrix(self.pattern.csr_data(mass[:, None, None] * np.eye(3)))
 
     def lumped_mass(self, materials: dict[str, Material]) -> np.ndarray:
         """Lumped nodal masses ρV/4 per element corner, summed (kg), one per node."""
@@ -196,7 +212,6 @@ def assemble_partial(nodes: np.ndarray, tets: np.ndarray, material_of_tet: np.nd
     pattern = build_pattern(tets, len(nodes))
     VG = G * vol[:, None, None]
     mass_e = vol[:, None, None] * ((np.ones((4, 4)) + np.eye(4)) / 20.0)
-    eye = np.eye(3)
     out = PartialMatrices(pattern, list(names), {}, {}, {}, {}, {})
     for k, name in enumerate(names):
         sel = slice(bounds[k], bounds[k + 1])
@@ -204,11 +219,9 @@ def assemble_partial(nodes: np.ndarray, tets: np.ndarray, material_of_tet: np.nd
         for a in range(3):
             for b in range(3):
                 Jl[:, a, b] = pattern.block_sum(VG[sel, :, None, a] * G[sel, None, :, b], sel)
-        lap = pattern.block_sum(np.einsum("epa,eqa->epq", VG[sel], G[sel]), sel)
-        mass = pattern.block_sum(mass_e[sel], sel)
-        out.J_lambda[name] = pattern.csr_data(Jl)
-        out.J_mu[name] = pattern.csr_data(Jl.transpose(0, 2, 1) + lap[:, None, None] * eye)
-        out.M_unit[name] = pattern.csr_data(mass[:, None, None] * eye)
+        out.J_lambda_blocks[name] = Jl
+        out.lap_blocks[name] = pattern.block_sum(np.einsum("epa,eqa->epq", VG[sel], G[sel]), sel)
+        out.mass_blocks[name] = pattern.block_sum(mass_e[sel], sel)
         out.m_unit[name] = np.bincount(tets[sel].ravel(), weights=np.repeat(vol[sel] / 4.0, 4), minlength=len(nodes))
         out.volume[name] = float(vol[sel].sum())
     return out

@@ -139,8 +139,7 @@ def test_an_attenuated_arch_stabiliser_is_reweighted_not_reassembled_and_a_tendo
     lig = base.materials["ligament@long_plantar"]
     P = base.partial
     dK = (base.model.K - weak.model.K).tocsr()
-    expected = 0.75 * (lig.lam * P.pattern.matrix(P.J_lambda["ligament@long_plantar"])
-                       + lig.mu * P.pattern.matrix(P.J_mu["ligament@long_plantar"]))
+    expected = 0.75 * (lig.lam * P.J_lambda("ligament@long_plantar") + lig.mu * P.J_mu("ligament@long_plantar"))
     assert abs(dK - expected).max() <= 1e-9 * abs(base.model.K).max()
     assert weak.tendon_forces_N["pull"] == 3.0 and np.isclose(weak.model.f_ext.sum(), 3.0)
     st0, st1 = (integrate.static_equilibrium(m.model) for m in (base, weak))
