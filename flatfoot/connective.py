@@ -524,7 +524,23 @@ def _band_attempts(name, kind, a, b, n, width, thickness, toward, placer: _Place
             yield make
 
 
-def _tendon(row, waypoints: pd.DataFrame, placer: _Placer, cut_point: np.ndarray, cut_normal: np.ndarray) -> Structure:
+@dataclass
+class _Insertion:
+    """Where a tendon may insert: candidate vertices ``cand`` of its bone, the ``order`` (indices into ``cand``)
+    in which they are tried, the free lift heights above each (``room``) and the tendon's radius and side."""
+
+    bone: str
+    n: np.ndarray
+    r: float
+    cand: np.ndarray
+    order: list[int]
+    room: np.ndarray
+    lifts: np.ndarray
+
+
+def _insertion(row, placer: _Placer) -> _Insertion:
+    """The tendon's insertion candidates on its bone's named side, with room for the tendon above them, the most
+    extreme along ``insertion_extreme`` first (three at most), or the patient's explicit attachment."""
     name, bone = row.tendon, row.insertion_bone
     p, scale, axes = placer.p, placer.scale, placer.axes
     n = anatomy.direction(axes, row.insertion_side)
@@ -542,9 +558,36 @@ def _tendon(row, waypoints: pd.DataFrame, placer: _Placer, cut_point: np.ndarray
         raise ConnectiveError(f"{name}: no {row.insertion_side} face of {bone} has room for a {r:.1f} mm tendon")
     fixed = placer.override(name, "a", bone, cand)
     order = np.argsort(-(x[cand] @ anatomy.direction(axes, row.insertion_extreme)), kind="stable")
-    order = [i for i in order if ok[i]][:3]
+    order = [int(i) for i in order if ok[i]][:3]
     if fixed is not None:
         order = [int(np.flatnonzero(cand == fixed)[0])] if fixed in cand else order
+    return _Insertion(bone, n, r, cand, order, room, lifts)
+
+
+def _reserve_insertion(row, placer: _Placer) -> tuple[str, np.ndarray]:
+    """Mark the faces of the tendon's first insertion patch as used, so the ligaments placed before the tendons
+    leave them free; returns (bone, faces) for :func:`_tendon` to release. Nothing is reserved where the tendon
+    has no admissible insertion (its own placement then says why)."""
+    try:
+        ins = _insertion(row, placer)
+        patch = placer.patch(ins.bone, int(ins.cand[ins.order[0]]), ins.cand, 2 * ins.r / placer.scale)
+    except (ConnectiveError, AttachmentError):
+        return row.insertion_bone, np.zeros(0, dtype=np.int64)
+    faces = patch.faces[~placer.used[ins.bone][patch.faces]]
+    placer.used[ins.bone][faces] = True
+    return ins.bone, faces
+
+
+def _tendon(row, waypoints: pd.DataFrame, placer: _Placer, cut_point: np.ndarray, cut_normal: np.ndarray,
+            reserved: tuple[str, np.ndarray] | None = None) -> Structure:
+    """A tendon of the table: a tube from its insertion patch through its waypoints to the shank cut. ``reserved``:
+    the faces :func:`_reserve_insertion` kept for it, released first."""
+    name = row.tendon
+    p, scale, axes = placer.p, placer.scale, placer.axes
+    if reserved is not None:
+        placer.used[reserved[0]][reserved[1]] = False
+    ins = _insertion(row, placer)
+    bone, n, r, cand, order, room, lifts = ins.bone, ins.n, ins.r, ins.cand, ins.order, ins.room, ins.lifts
     marks = []
     for w in waypoints.itertuples():
         xw = placer.bones[w.bone].vertices
@@ -748,7 +791,8 @@ def build(bones: dict[str, trimesh.Trimesh], skin: trimesh.Trimesh, cut_point: n
     z_mm`` placing that end's attachment at the bone vertex nearest to the point. Raises
     :class:`ConnectiveError` naming the structure whose rule cannot be met; with ``strict=False`` such structures
     are left out and listed with the reason in ``summary["failed"]`` instead. ``kinds`` limits the build to some of
-    ligament / tendon / fascia (the counts of the others are then 0).
+    ligament / tendon / fascia (the counts of the others are then 0); the tendons' insertion patches are kept free
+    of ligaments in any case.
     """
     from . import loads  # noqa: PLC0415
 
@@ -760,7 +804,7 @@ def build(bones: dict[str, trimesh.Trimesh], skin: trimesh.Trimesh, cut_point: n
     ligs, tens, ways, fas = (anatomy.ligaments(segs, folder), anatomy.tendons(segs, folder),
                              anatomy.tendon_waypoints(segs, folder), anatomy.fascia(segs, folder))
     ligs = ligs if "ligament" in kinds else ligs.iloc[:0]
-    tens = tens if "tendon" in kinds else tens.iloc[:0]
+    all_tendons, tens = tens, tens if "tendon" in kinds else tens.iloc[:0]
     fas = fas if "fascia" in kinds else fas.iloc[:0]
     obstacles = Obstacles(bones)
     placer = _Placer(bones, skin, axes, obstacles, p, scale, overrides)
@@ -793,18 +837,23 @@ def build(bones: dict[str, trimesh.Trimesh], skin: trimesh.Trimesh, cut_point: n
         if key not in gaps:
             gaps[key] = float(cKDTree(bones[r.bone_b].vertices).query(bones[r.bone_a].vertices)[0].min())
     order = sorted(ligs.itertuples(), key=lambda r: (r.side != "interosseous", gaps[(r.bone_a, r.bone_b)]))
-    # first the shapes that fit the tissue best: plugs and straps, then the tendons (they carry the loads), then the
-    # fascia as straps; what found no clean strap is then run as a round band
+    # first the shapes that fit the tissue best: plugs and straps, then the fascia as straps (the most superficial
+    # plantar layer: a strap under the sole needs the tissue above the skin's clearance), then the tendons (they
+    # carry the loads; their insertion patches are reserved before any ligament); what found no clean strap is then
+    # run as a round band. Without the reservation, the default foot's tibialis posterior lost its insertion on the
+    # navicular to a ligament after a change of chapter 1's surfaces by a few hundredths of a millimetre.
+    # (whether or not the tendons are built, so the ligaments are placed alike either way)
+    reserved = {row.tendon: _reserve_insertion(row, placer) for row in all_tendons.itertuples()}
     for row in order:
         add(row.ligament, _ligament, row, placer)
     _log(f"{len(ligs) - len(failed)} of {len(ligs)} ligaments as plugs and straps", t0, verbose)
-    for row in tens.itertuples():
-        add(row.tendon, _tendon, row, ways[ways.tendon == row.tendon], placer, np.asarray(cut_point, float),
-            cut_normal)
-    _log(f"{len(tens)} tendons", t0, verbose)
     for row in fas.itertuples():
         add(row.band, _fascia, row, placer)
     _log(f"{len(fas)} fascia bands as straps", t0, verbose)
+    for row in tens.itertuples():
+        add(row.tendon, _tendon, row, ways[ways.tendon == row.tendon], placer, np.asarray(cut_point, float),
+            cut_normal, reserved[row.tendon])
+    _log(f"{len(tens)} tendons", t0, verbose)
     for row in order:
         if row.ligament in failed and row.side != "interosseous":
             add(row.ligament, _ligament, row, placer, "band")
