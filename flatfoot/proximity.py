@@ -13,6 +13,14 @@ def polydata(mesh: trimesh.Trimesh) -> pv.PolyData:
     return pv.PolyData(np.asarray(mesh.vertices, dtype=float), faces)
 
 
+def unsigned_distance(points: np.ndarray, surface: pv.PolyData) -> np.ndarray:
+    """Distance from each point to the triangles of ``surface`` (mm), without a side."""
+    points = np.asarray(points, dtype=float)
+    if len(points) == 0:
+        return np.empty(0)
+    return np.abs(np.asarray(pv.PolyData(points).compute_implicit_distance(surface)["implicit_distance"], float))
+
+
 def signed_gap(points: np.ndarray, mesh: trimesh.Trimesh | pv.PolyData) -> np.ndarray:
     """Distance from each point to ``mesh`` (mm): positive outside, negative inside.
 

@@ -326,9 +326,27 @@ def heal_regions(mesh: VolumeMesh, plc: PLC) -> int:
     Region borders are input (PLC) faces, so tets joined through other faces belong to one region. TetGen's
     refinement now and then leaves a tet with another region's attribute (seen: one soft-tissue tet inside a
     tendon). Each such group takes the region that holds most of its volume. Returns the number of tets changed
-    (``mesh.region`` is changed in place)."""
+    (``mesh.region`` is changed in place).
+
+    An input face is not always a tet face: where TetGen cannot recover an input triangle as it is, it splits it
+    with a Steiner point on the surface (seen on two long coplanar triangles of the phantom's prism-shaped fibula,
+    whose tets were then all joined to the soft tissue). So a tet face whose nodes and centroid lie on the input
+    surface (within 1e-6 mm) counts as a border too."""
+    from . import proximity  # noqa: PLC0415
+
     a, b, shared, _ = face_neighbours(mesh.tets)
-    free = ~_rows_in(shared, np.sort(plc.faces, axis=1))
+    border = _rows_in(shared, np.sort(plc.faces, axis=1))
+    n_in = len(plc.points_mm)
+    on_surface = np.arange(len(mesh.nodes_mm)) < n_in
+    surface = None
+    if len(mesh.nodes_mm) > n_in:
+        surface = proximity.polydata(trimesh.Trimesh(plc.points_mm, plc.faces, process=False))
+        on_surface[n_in:] = proximity.unsigned_distance(mesh.nodes_mm[n_in:], surface) < 1e-6
+    maybe = np.flatnonzero(~border & on_surface[shared].all(axis=1) & (shared >= n_in).any(axis=1))
+    if len(maybe):
+        centroid = mesh.nodes_mm[shared[maybe]].mean(axis=1)
+        border[maybe[proximity.unsigned_distance(centroid, surface) < 1e-6]] = True
+    free = ~border
     label = _joined(len(mesh.tets), a[free], b[free])
     vol = tet_volumes(mesh.nodes_mm, mesh.tets)
     n_regions = max(len(mesh.regions), int(mesh.region.max()) + 1)

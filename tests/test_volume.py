@@ -158,6 +158,28 @@ def test_regions_are_healed_across_non_input_faces_and_pockets_get_their_own_reg
     assert (volume.region_components(mesh.tets, mesh.region, 3) == 1).all()
 
 
+def test_an_input_face_split_by_a_steiner_point_still_borders_its_regions():
+    """TetGen may split an input triangle with a Steiner point on it (seen on the phantom's fibula): the three
+    sub-faces are not input faces, but they lie on the input surface, so healing must not join the two sides.
+    Two tetrahedra on either side of the triangle (0, 1, 2), each split into three around its centroid (node 5)."""
+    from types import SimpleNamespace
+
+    pts = np.array([[0, 0, 0], [10, 0, 0], [0, 10, 0], [3, 3, 8], [3, 3, -8]], float)
+    nodes = np.vstack([pts, pts[:3].mean(axis=0)])
+    ring = [(0, 1), (1, 2), (2, 0)]
+    tets = np.array([[i, j, 5, apex] for apex in (3, 4) for i, j in ring])
+    flip = volume.tet_volumes(nodes, tets) < 0  # positively oriented, as TetGen's tets are made
+    tets[flip] = tets[flip][:, [0, 2, 1, 3]]
+    faces = np.array([[0, 1, 2]] + [[i, j, apex] for apex in (3, 4) for i, j in ring])
+    plc = SimpleNamespace(points_mm=pts, faces=faces)
+    region = np.array([1, 1, 1, 0, 0, 0])
+    mesh = volume.VolumeMesh(nodes, tets, region.copy(), ["soft_tissue", "bone_above"], ["soft_tissue", "bone"])
+    assert volume.heal_regions(mesh, plc) == 0 and np.array_equal(mesh.region, region)
+    # moved 0.1 mm off the triangle, node 5 is an inner node, and the sub-faces join the two sides
+    mesh.nodes_mm[5, 2] = 0.1
+    assert volume.heal_regions(mesh, plc) == 3
+
+
 def test_the_mesh_files_read_back_with_regions_materials_and_node_sets(tmp_path):
     import meshio
     import pyvista as pv
