@@ -137,9 +137,9 @@ def build_pattern(tets: np.ndarray, n_nodes: int) -> Pattern:
 class PartialMatrices:
     """Per-material connection matrices J_λ^i, J_μ^i and unit-density inertia, on one shared pattern.
 
-    Kept as 3 × 3 block data (``n_blocks`` blocks): J_λ^i's blocks, the Laplacian-like scalars Σ V g_p·g_q that
-    give J_μ^i = (J_λ^i)ᵀ-per-block + (Σ V g_p·g_q) I₃, and the unit inertia scalars. A combination such as K_ela is
-    summed in block form and gathered into CSR order once (:meth:`Pattern.csr_data`).
+    Kept as 3 × 3 block data (``n_blocks`` blocks): J_λ^i's blocks, the Laplacian-like scalars Σ V g_p·g_q
+    that give J_μ^i (each block transposed, plus that scalar times I₃), and the unit inertia scalars. A
+    combination such as K_ela is summed in block form and gathered into CSR order once (:meth:`Pattern.csr_data`).
     """
 
     pattern: Pattern

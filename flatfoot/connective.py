@@ -841,8 +841,8 @@ def build(bones: dict[str, trimesh.Trimesh], skin: trimesh.Trimesh, cut_point: n
     # plantar layer: a strap under the sole needs the tissue above the skin's clearance), then the tendons (they
     # carry the loads; their insertion patches are reserved before any ligament); what found no clean strap is then
     # run as a round band. Without the reservation, the default foot's tibialis posterior lost its insertion on the
-    # navicular to a ligament after a change of chapter 1's surfaces by a few hundredths of a millimetre.
-    # (whether or not the tendons are built, so the ligaments are placed alike either way)
+    # navicular to a ligament after a change of chapter 1's surfaces by a few hundredths of a millimetre. The
+    # reservation holds whether or not the tendons are built, so the ligaments are placed alike either way.
     reserved = {row.tendon: _reserve_insertion(row, placer) for row in all_tendons.itertuples()}
     for row in order:
         add(row.ligament, _ligament, row, placer)

@@ -296,16 +296,17 @@ def carve_pair(a: trimesh.Trimesh, b: trimesh.Trimesh, gap_mm: float, spacing_mm
 
 
 def carve_gaps(meshes: dict[str, trimesh.Trimesh], min_gap_mm: float = 1.0, spacing_mm: float = 0.25,
-               margin_mm: float = 0.2, verbose: bool = False, axes=None) -> tuple[dict[str, trimesh.Trimesh], GapReport]:
+               margin_mm: float = 0.2, verbose: bool = False,
+               axes=None) -> tuple[dict[str, trimesh.Trimesh], GapReport]:
     """:func:`carve_pair` for every pair closer than ``min_gap_mm`` (``margin_mm`` covers the grid error).
 
     ``axes`` (a :class:`frame.FootAxes`, optional): carve on grids aligned with the foot's own axes instead of the
     scan's, so that the carved volumes do not depend on how the foot lies in the scanner (on grids aligned with
     the scan, a rotated copy of the default foot lost 10.8 % of its lateral cuneiform instead of 8.7 %)."""
-    def local(m):
-        return m if axes is None else trimesh.Trimesh(axes.local(m.vertices), m.faces, process=False)
+    def in_frame(m, to):  # ``to``: axes.local or axes.to_world; without axes nothing moves
+        return m if axes is None else trimesh.Trimesh(to(m.vertices), m.faces, process=False)
 
-    current = {n: local(m) for n, m in meshes.items()}
+    current = {n: in_frame(m, axes.local if axes is not None else None) for n, m in meshes.items()}
     target = min_gap_mm + margin_mm
     before_pairs = pair_gaps(current, target + 2.0)
     carved = set()
@@ -319,9 +320,9 @@ def carve_gaps(meshes: dict[str, trimesh.Trimesh], min_gap_mm: float = 1.0, spac
             g_new = proximity.min_gap(current[a], current[b], margin=target + 2.0)
             print(f"  carved {a} | {b}: {g_now:.2f} → {g_new:.2f} mm", flush=True)
     after = min(pair_gaps(current, target + 2.0).values(), default=np.inf)
-    current = {n: (meshes[n].copy() if n not in carved else m if axes is None
-                   else trimesh.Trimesh(axes.to_world(m.vertices), m.faces, process=False))
-               for n, m in current.items()}
+    # back in the scan's frame; a surface that was not carved is returned as it came
+    to_world = axes.to_world if axes is not None else None
+    current = {n: in_frame(m, to_world) if n in carved else meshes[n].copy() for n, m in current.items()}
     for n, m in current.items():
         if m.body_count != 1 or not m.is_watertight:
             raise ValueError(f"carving the joint gaps split or opened '{n}' ({m.body_count} pieces)")
