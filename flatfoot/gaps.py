@@ -69,8 +69,7 @@ def _gap_moves(current: dict[str, trimesh.Trimesh], directed, target: float,
     worst = 0.0
     for p, q, share in directed:
         verts = current[p].vertices
-        lo, hi = current[q].bounds
-        near = np.flatnonzero(np.all((verts >= lo - margin) & (verts <= hi + margin), axis=1))
+        near = np.flatnonzero(proximity.near_box(verts, current[q].bounds, margin))
         if not len(near):
             continue
         d = proximity.signed_gap(verts[near], current[q])

@@ -161,6 +161,10 @@ class Projection:
     Q_inv: np.ndarray
     AtZ: np.ndarray | None = None  #: A_fᵀ S_ff⁻¹ Pᵀ (m × n_cand), with contact
 
+    def project(self, z: np.ndarray) -> np.ndarray:
+        """Z̃ = (I − Y Q⁻¹ A_fᵀ) Z: solutions S_ff⁻¹ r (columns of ``z``) made to satisfy A_fᵀ a = 0."""
+        return z - self.Y @ (self.Q_inv @ (self.A_f.T @ z))
+
     def correct(self, a_r: np.ndarray, g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         L = self.Q_inv @ (g - self.A_f.T @ a_r)
         return a_r + self.Y @ L, L
@@ -398,8 +402,8 @@ def static_equilibrium(model: Model, backend: str | None = None) -> State:
         P = _normal_selection(model, free)
         PT = P.T.tocsc()
 
-        def projected(z):  # Z̃ = (I − Y Q⁻¹ A_fᵀ) Z under general constraints (see _project_contact)
-            return z if lin is None else z - lin.Y @ (lin.Q_inv @ (lin.A_f.T @ z))
+        def projected(z):  # under general constraints, Projection.project (as _project_contact does for Z)
+            return z if lin is None else lin.project(z)
 
         n_cand = P.shape[0]
         column = np.full(n_cand, -1)  # where each candidate's column of G is kept, -1 if not formed yet
