@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import scipy.sparse as sp
@@ -235,6 +235,51 @@ def make_stepper(model: Model, h: float, backend: str | None = None, max_Z_bytes
                    {"factorisation_s": t1 - t0, "flexibility_s": t2 - t1, "flexibility_solve_s": factor.solve_s}, lin)
 
 
+def _same_matrix(a: sp.spmatrix, b: sp.spmatrix) -> bool:
+    return a is b or (a.shape == b.shape and (a != b).nnz == 0)
+
+
+def reusable(st: Stepper, model: Model, h: float) -> bool:
+    """Whether ``st``'s factorised S_ff and contact flexibility are exactly those :func:`make_stepper` would build
+    for ``model`` and ``h``: same step, same M, K_vis, K_ela, the same constrained DOFs, contact candidates and
+    ground normal, and no general constraints. The penalty stiffness, the forces, the ramp, the ground's mass and
+    CSM's ω enter each step, not S_ff, so models differing only in those share one stepper."""
+    m = st.model
+    if m is model:
+        return st.h == h
+    return (st.h == h and model.linear is None and m.linear is None
+            and np.array_equal(m.constraints.dofs, model.constraints.dofs)
+            and (m.contact is None) == (model.contact is None)
+            and (m.contact is None or (np.array_equal(m.contact.nodes, model.contact.nodes)
+                                       and np.array_equal(m.ground.normal, model.ground.normal)))
+            and _same_matrix(m.M, model.M) and _same_matrix(m.C, model.C) and _same_matrix(m.K, model.K))
+
+
+class StepperCache:
+    """Steppers reused for models that share their step matrix (:func:`reusable`): a sensitivity study of p_coef,
+    the body weight, the ramp or ω factorises once. It keeps the first stepper it builds (a study's base run) and
+    the last other one, so memory stays at two factorisations and flexibilities. ``get`` returns the stepper bound to
+    the model asked for, with zero set-up times when it was reused (``setup_s["reused"]``)."""
+
+    def __init__(self):
+        self._first: Stepper | None = None
+        self._last: Stepper | None = None
+        self.hits = 0
+
+    def get(self, model: Model, h: float, backend: str | None = None) -> Stepper:
+        for st in (self._first, self._last):
+            if st is not None and reusable(st, model, h):
+                self.hits += 1
+                return replace(st, model=model, setup_s={"factorisation_s": 0.0, "flexibility_s": 0.0,
+                                                         "flexibility_solve_s": st.factor.solve_s, "reused": True})
+        st = make_stepper(model, h, backend)
+        if self._first is None:
+            self._first = st
+        else:
+            self._last = st
+        return st
+
+
 def initial_state(model: Model) -> State:
     n = model.n_dof
     state = State(0.0, np.zeros(n), np.zeros(n))
@@ -317,6 +362,10 @@ def simulate(model: Model, dt: float, t_end: float, record_every: int = 1, progr
     if dt <= 0 or t_end <= 0:
         raise ValueError(f"dt and t_end must be positive (got dt={dt}, t_end={t_end})")
     t_start = time.perf_counter()
+    if stepper is not None and stepper.model is not model:
+        if not reusable(stepper, model, dt):
+            raise ValueError("the stepper given was built for another step matrix or step size (see reusable)")
+        stepper = replace(stepper, model=model)
     st = stepper or make_stepper(model, dt, backend)
     n_steps = int(round(t_end / dt))
     s = initial if initial is not None else initial_state(model)

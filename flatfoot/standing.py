@@ -180,16 +180,19 @@ def key_figures(c: dict, res: dict) -> dict:
 
 def run(mesh: VolumeMesh, tendons: dict[str, dict], body_weight_N: float, axes_long: np.ndarray, up: np.ndarray,
         params: StandingParams | None = None, partial: assembly.PartialMatrices | None = None,
-        static: bool = False, sensor_pitch_mm: float = 5.0) -> dict:
+        static: bool = False, sensor_pitch_mm: float = 5.0,
+        steppers: integrate.StepperCache | None = None) -> dict:
     """One standing run (``static``: the static equilibrium instead) reduced to its :func:`key_figures`, with
-    ``run_time_s`` and, for a dynamic run, ``kinetic_decays``: one row of a convergence or sensitivity study."""
+    ``run_time_s`` and, for a dynamic run, ``kinetic_decays``: one row of a convergence or sensitivity study.
+    ``steppers``: a cache shared by the study's runs, so runs with the same step matrix factorise it once."""
     p = params or StandingParams()
     t0 = time.perf_counter()
     sm = build(mesh, tendons, body_weight_N, up, p, partial)
     if static:
         state, hist = integrate.static_equilibrium(sm.model), None
     else:
-        state, hist, _ = integrate.simulate(sm.model, p.dt_s, p.t_end_s, progress=False)
+        stepper = steppers.get(sm.model, p.dt_s) if steppers is not None else None
+        state, hist, _ = integrate.simulate(sm.model, p.dt_s, p.t_end_s, progress=False, stepper=stepper)
     c = checks(sm, state, hist)
     out = key_figures(c, plantar_result(sm, state, axes_long, sensor_pitch_mm))
     out["run_time_s"] = time.perf_counter() - t0

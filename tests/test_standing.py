@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -148,3 +150,46 @@ def test_an_attenuated_arch_stabiliser_is_reweighted_not_reassembled_and_a_tendo
         standing.build(mesh, tendons, 40.0, up, standing.StandingParams(stabiliser_stiffness=(("spring_ligament", 0.5),)))
     with pytest.raises(ValueError, match="tibialis_posterior"):
         standing.build(mesh, tendons, 40.0, up, standing.StandingParams(tendon_force_scale=(("tibialis_posterior", 0.5),)))
+
+
+def test_a_shared_stepper_gives_the_runs_of_fresh_ones_and_is_reused_only_for_the_same_step_matrix(block_foot):
+    mesh, tendons = block_foot
+    up, long = np.array([0, 0, 1.0]), np.array([1.0, 0, 0])
+    base = standing.StandingParams(dt_s=2e-3, t_end_s=0.04, ramp_s=0.02)
+    cache = integrate.StepperCache()
+    standing.run(mesh, tendons, 40.0, long, up, base, steppers=cache)
+    assert cache.hits == 0
+    changes = [({"p_coef": 0.3}, True), ({"omega": 300.0}, True), ({"ground_mass_kg": 3.0}, True),
+               ({"body_weight_share": 0.5}, True), ({"damping_scale": 2.0}, False), ({"dt_s": 1e-3}, False)]
+    for change, shared in changes:
+        q = dataclasses.replace(base, **change)
+        hits = cache.hits
+        cached = standing.run(mesh, tendons, 40.0, long, up, q, steppers=cache)
+        fresh = standing.run(mesh, tendons, 40.0, long, up, q)
+        assert cache.hits == hits + shared, change
+        for k in ("peak_pressure_kPa", "contact_area_cm2", "contact_force_N", "reaction_balance_error_pct"):
+            assert cached[k] == pytest.approx(fresh[k], rel=1e-9, abs=1e-12), (change, k)
+    # the changes do move the figures, so the comparison above could fail
+    a = standing.run(mesh, tendons, 40.0, long, up, dataclasses.replace(base, p_coef=0.3))
+    b = standing.run(mesh, tendons, 40.0, long, up, base)
+    assert abs(a["peak_pressure_kPa"] / b["peak_pressure_kPa"] - 1) > 1e-3
+    sm = standing.build(mesh, tendons, 40.0, up, base)
+    soft = standing.build(mesh, tendons, 40.0, up, dataclasses.replace(base, damping_scale=2.0))
+    with pytest.raises(ValueError, match="another step matrix"):
+        integrate.simulate(soft.model, base.dt_s, base.t_end_s, progress=False,
+                           stepper=integrate.make_stepper(sm.model, base.dt_s))
+
+
+def test_the_stepper_cache_keeps_the_base_runs_stepper_through_other_matrices(block_foot):
+    mesh, tendons = block_foot
+    base = standing.StandingParams(dt_s=2e-3, t_end_s=0.01)
+    models = {k: standing.build(mesh, tendons, 40.0, np.array([0, 0, 1.0]), dataclasses.replace(base, **v)).model
+              for k, v in {"base": {}, "damp": {"damping_scale": 2.0}, "lump": {"consistent_mass": False},
+                           "push": {"body_weight_share": 0.5}}.items()}
+    cache = integrate.StepperCache()
+    first = cache.get(models["base"], base.dt_s)
+    cache.get(models["damp"], base.dt_s)
+    cache.get(models["lump"], base.dt_s)
+    again = cache.get(models["push"], base.dt_s)
+    assert cache.hits == 1 and again.factor is first.factor and again.model is models["push"]
+    assert again.setup_s["reused"] and again.setup_s["factorisation_s"] == 0.0
