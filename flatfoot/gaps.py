@@ -189,33 +189,49 @@ def ensure_clearance(skin: trimesh.Trimesh, bones: dict[str, trimesh.Trimesh], c
     margin = target + 2.0
     surfaces = dict(bones, __skin__=skin.copy())
     S = _smoother(skin)
-    start = min(proximity.skin_clearance(bones, skin).values())
+
+    def depths(surface):  # tissue thickness over every bone vertex
+        pd_surface = proximity.polydata(surface)
+        return {n: -proximity.signed_gap(m.vertices, pd_surface) for n, m in bones.items()}
+
+    depth_all = depths(skin)
+    start = min(float(d.min()) for d in depth_all.values())
+    # Only the skin moves, outward, so the iterations watch the bone vertices near it at the start; every vertex
+    # is measured at the end, and any that came too close joins the watched ones for another round.
+    watch = {n: d < target + margin for n, d in depth_all.items()}
     directed = [("__skin__", b, 1.0) for b in bones]
-    for _ in range(max_iter):
-        moves, worst = _gap_moves(surfaces, directed, target, margin)
-        m = moves["__skin__"]
-        # bone vertices too close to the skin (the skin's triangles can be larger than a toe tip):
-        # push the vertices of the closest skin triangle outward along its normal
-        cur = surfaces["__skin__"]
-        for mesh in bones.values():
-            depth = -proximity.signed_gap(mesh.vertices, cur)  # tissue thickness over each bone vertex
-            bad = depth < target
-            if not bad.any():
-                continue
-            worst = max(worst, float((target - depth[bad]).max()))
-            _, _, tri = trimesh.proximity.closest_point(cur, mesh.vertices[bad])
-            push = cur.face_normals[tri] * (target - depth[bad])[:, None]
-            for k in range(3):
-                v = cur.faces[tri, k]
-                longer = np.linalg.norm(push, axis=1) > np.linalg.norm(m[v], axis=1)
-                m[v[longer]] = push[longer]
-        if worst <= tol_mm:
+    for _ in range(3):
+        for _ in range(max_iter):
+            moves, worst = _gap_moves(surfaces, directed, target, margin)
+            m = moves["__skin__"]
+            # bone vertices too close to the skin (the skin's triangles can be larger than a toe tip):
+            # push the vertices of the closest skin triangle outward along its normal
+            cur = surfaces["__skin__"]
+            for name, mesh in bones.items():
+                verts = mesh.vertices[watch[name]]
+                depth = -proximity.signed_gap(verts, cur)
+                bad = depth < target
+                if not bad.any():
+                    continue
+                worst = max(worst, float((target - depth[bad]).max()))
+                _, _, tri = trimesh.proximity.closest_point(cur, verts[bad])
+                push = cur.face_normals[tri] * (target - depth[bad])[:, None]
+                for k in range(3):
+                    v = cur.faces[tri, k]
+                    longer = np.linalg.norm(push, axis=1) > np.linalg.norm(m[v], axis=1)
+                    m[v[longer]] = push[longer]
+            if worst <= tol_mm:
+                break
+            fixed = np.linalg.norm(m, axis=1) > 0
+            delta = _spread(S, relax * m, fixed, smooth_passes)
+            surfaces["__skin__"] = trimesh.Trimesh(surfaces["__skin__"].vertices + delta, skin.faces, process=False)
+        depth_all = depths(surfaces["__skin__"])
+        missed = {n: (d < target - tol_mm) & ~watch[n] for n, d in depth_all.items()}
+        if not any(x.any() for x in missed.values()):
             break
-        fixed = np.linalg.norm(m, axis=1) > 0
-        delta = _spread(S, relax * m, fixed, smooth_passes)
-        surfaces["__skin__"] = trimesh.Trimesh(surfaces["__skin__"].vertices + delta, skin.faces, process=False)
+        watch = {n: watch[n] | missed[n] for n in bones}
     out = surfaces["__skin__"]
-    end = min(proximity.skin_clearance(bones, out).values())
+    end = min(float(d.min()) for d in depth_all.values())
     moved = int((np.linalg.norm(out.vertices - skin.vertices, axis=1) > 1e-9).sum())
     return out, {"min_clearance_before_mm": start, "min_clearance_after_mm": end, "moved_skin_vertices": moved}
 
@@ -275,8 +291,12 @@ def carve_pair(a: trimesh.Trimesh, b: trimesh.Trimesh, gap_mm: float, spacing_mm
     from . import booleans  # noqa: PLC0415
 
     reach = gap_mm + 1.0
-    pa = a.vertices[proximity.signed_gap(a.vertices, b) < reach]
-    pb = b.vertices[proximity.signed_gap(b.vertices, a) < reach]
+
+    def within_reach(p, q):  # p's vertices closer than reach to q (outside q's box grown by reach: farther)
+        v = p.vertices[proximity.near_box(p.vertices, q.bounds, reach)]
+        return v[proximity.signed_gap(v, q) < reach]
+
+    pa, pb = within_reach(a, b), within_reach(b, a)
     if len(pa) + len(pb) == 0:
         return a, b
     pts = np.vstack([pa, pb])
@@ -309,8 +329,9 @@ def carve_gaps(meshes: dict[str, trimesh.Trimesh], min_gap_mm: float = 1.0, spac
     target = min_gap_mm + margin_mm
     before_pairs = pair_gaps(current, target + 2.0)
     carved = set()
-    for (a, b), _ in sorted(before_pairs.items(), key=lambda kv: kv[1]):
-        g_now = proximity.min_gap(current[a], current[b], margin=target + 2.0)
+    for (a, b), g_before in sorted(before_pairs.items(), key=lambda kv: kv[1]):
+        # a pair neither of whose bones has been carved yet still has its gap of before
+        g_now = proximity.min_gap(current[a], current[b], margin=target + 2.0) if {a, b} & carved else g_before
         if g_now >= min_gap_mm:
             continue
         current[a], current[b] = carve_pair(current[a], current[b], target, spacing_mm)
@@ -318,13 +339,19 @@ def carve_gaps(meshes: dict[str, trimesh.Trimesh], min_gap_mm: float = 1.0, spac
         if verbose:
             g_new = proximity.min_gap(current[a], current[b], margin=target + 2.0)
             print(f"  carved {a} | {b}: {g_now:.2f} → {g_new:.2f} mm", flush=True)
-    after = min(pair_gaps(current, target + 2.0).values(), default=np.inf)
+    # carving only removes bone, so gaps only grow: only pairs with a carved bone need measuring again
+    after = min([g for pair, g in before_pairs.items() if not set(pair) & carved]
+                + [g for pair, g in pair_gaps({n: current[n] for n in carved}, target + 2.0).items()]
+                + [proximity.min_gap(current[a], current[b], target + 2.0) for a, b in before_pairs
+                   if len(set((a, b)) & carved) == 1], default=np.inf)
     # back in the scan's frame; a surface that was not carved is returned as it came
     to_world = axes.to_world if axes is not None else None
     current = {n: in_frame(m, to_world) if n in carved else meshes[n].copy() for n, m in current.items()}
     for n, m in current.items():
         if m.body_count != 1 or not m.is_watertight:
             raise ValueError(f"carving the joint gaps split or opened '{n}' ({m.body_count} pieces)")
-    moved = {n: int((proximity.signed_gap(meshes[n].vertices, current[n]) > 1e-6).sum()) for n in meshes}
-    return current, GapReport(0, min(before_pairs.values(), default=np.inf), after, moved,
-                              {n: float(proximity.signed_gap(meshes[n].vertices, current[n]).max()) for n in meshes})
+    removed = {n: proximity.signed_gap(meshes[n].vertices, current[n]) if n in carved else np.zeros(1)
+               for n in meshes}  # how far outside the carved bone each vertex of the raw one lies
+    return current, GapReport(0, min(before_pairs.values(), default=np.inf), after,
+                              {n: int((d > 1e-6).sum()) for n, d in removed.items()},
+                              {n: float(d.max()) for n, d in removed.items()})

@@ -297,14 +297,20 @@ def face_neighbours(tets: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarra
     local = np.array([[1, 2, 3], [0, 3, 2], [0, 1, 3], [0, 2, 1]])  # face opposite vertex k, outward
     faces = np.vstack([tets[:, f] for f in local])
     owner = np.tile(np.arange(len(tets)), 4)
-    key = np.sort(faces, axis=1)
-    _, inv, cnt = np.unique(key, axis=0, return_inverse=True, return_counts=True)
-    inv = inv.ravel()
-    if cnt.max() > 2:
+    key = np.sort(faces, axis=1).astype(np.int64)
+    n = int(key.max()) + 1 if len(key) else 1
+    if n ** 3 < 2 ** 63:  # one int64 per face, ordered as its sorted vertex triple: a 1-D sort (10x faster)
+        code = (key[:, 0] * n + key[:, 1]) * n + key[:, 2]
+    else:
+        code = np.unique(key, axis=0, return_inverse=True)[1].ravel()
+    order = np.argsort(code, kind="stable")
+    sc = code[order]
+    first = np.flatnonzero(np.r_[True, sc[1:] != sc[:-1]])  # where each face's run of copies starts
+    cnt = np.diff(np.r_[first, len(sc)])
+    if cnt.max(initial=0) > 2:
         raise VolumeMeshError(f"{int((cnt > 2).sum())} faces are shared by more than two tets: not a manifold mesh")
-    order = np.argsort(inv, kind="stable")
-    pos = np.searchsorted(inv[order], np.flatnonzero(cnt == 2))
-    once = order[np.searchsorted(inv[order], np.flatnonzero(cnt == 1))]
+    pos = first[cnt == 2]
+    once = order[first[cnt == 1]]
     return owner[order[pos]], owner[order[pos + 1]], key[order[pos]], np.c_[owner[once], faces[once]]
 
 
@@ -481,13 +487,24 @@ def mesh_foot(skin: trimesh.Trimesh, bones: dict[str, trimesh.Trimesh],
     t0 = time.perf_counter()
     plc = build_plc(skin, bones, structures)
     t1 = time.perf_counter()
+    mesh, info = refine(plc, tendons, cut_point, cut_normal, up, params, node_params, scale)
+    info.update(plc_time_s=t1 - t0, meshing_time_s=time.perf_counter() - t0)
+    return mesh, plc, info
+
+
+def refine(plc: PLC, tendons: dict[str, dict], cut_point: np.ndarray, cut_normal: np.ndarray, up: np.ndarray,
+           params: MeshParams | None = None, node_params: NodeSetParams | None = None,
+           scale: float = 1.0) -> tuple[VolumeMesh, dict]:
+    """:func:`mesh_foot` after the PLC: TetGen with ``params``, regions healed, pockets split, node sets. A finer
+    level of a convergence study is this on the PLC of the profile's mesh. Returns the mesh and its figures."""
+    t0 = time.perf_counter()
     mesh, info = tetrahedralize(plc, params)
     info["n_healed_tets"] = heal_regions(mesh, plc)
     info["n_soft_tissue_pockets"] = split_pockets(mesh)
     node_sets(mesh, plc, cut_point, cut_normal, up, {n: t["end_vertices"] for n, t in tendons.items()},
               node_params, scale)
-    info.update(plc_time_s=t1 - t0, meshing_time_s=time.perf_counter() - t0, tetgen_time_s=info["meshing_time_s"])
-    return mesh, plc, info
+    info.update(tetgen_time_s=info["meshing_time_s"], meshing_time_s=time.perf_counter() - t0)
+    return mesh, info
 
 
 # ----------------------------------------------------------------------------- diagnosis

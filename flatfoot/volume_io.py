@@ -23,8 +23,9 @@ from .volume import VolumeMesh
 NAME = "volume_mesh"
 
 
-def save(mesh: VolumeMesh, folder) -> dict[str, Path]:
-    """Write ``volume_mesh.npz``, ``.vtu``, ``.xdmf`` + ``.h5`` and the legend to ``folder``; returns the paths."""
+def save(mesh: VolumeMesh, folder, paraview: bool = True) -> dict[str, Path]:
+    """Write ``volume_mesh.npz``, the legend and (``paraview``) ``.vtu``, ``.xdmf`` + ``.h5`` to ``folder``; returns
+    the paths."""
     import io  # noqa: PLC0415
 
     folder = Path(folder)
@@ -41,6 +42,8 @@ def save(mesh: VolumeMesh, folder) -> dict[str, Path]:
               "tendon": {str(k + 1): n.split(":", 1)[1] for k, n in enumerate(_tendon_sets(mesh))},
               "units": {"coordinates": "mm", "plantar_area_mm2": "mm^2"}}
     out["legend"] = atomic.write_text(folder / f"{NAME}_legend.json", json.dumps(legend, indent=1) + "\n")
+    if not paraview:
+        return out
     m = _meshio(mesh, material_names)
     tmp = Path(tempfile.mkdtemp(prefix=f".{NAME}.", dir=folder))
     try:

@@ -15,7 +15,6 @@ volume_soft_tissue_max_volume_mm3: 0.0
 volume_bone_max_volume_mm3: 0.0
 plantar_max_height_mm: 25.0
 convergence_max_volume_mm3: [60.0, 20.0]
-fine_max_volume_mm3: 20.0
 dt_s: 0.002
 t_end_s: 0.1
 ramp_s: 0.05

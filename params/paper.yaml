@@ -12,14 +12,13 @@ surface_node_budget: 5500   # with TetGen's q 3 below: within 15 % of the paper'
 skin_node_weight: 0.2       # skin node density relative to the bones' (smooth: fewer nodes)
 keep_phalanges_separate: false
 # 03_volume_mesh: TetGen bounds (radius-edge, dihedral), largest tets per material (0: none), contact candidates,
-# and the largest tet of the finer level shown for convergence studies (about 10x the paper's size)
+# and the largest tets of the finer levels for the convergence study (about 3x and 10x the paper's tets)
 volume_radius_edge: 3.0
 volume_min_dihedral_deg: 0.0   # no dihedral bound: with Y the thin tets lie on input faces, which TetGen may not split
 volume_soft_tissue_max_volume_mm3: 0.0
 volume_bone_max_volume_mm3: 0.0
 plantar_max_height_mm: 25.0
-convergence_max_volume_mm3: [4.0, 0.9]   # 06_validation: mesh convergence, refinements of this profile's mesh (max tet volume)
-fine_max_volume_mm3: 0.9
+convergence_max_volume_mm3: [4.0, 0.9]   # 03 builds and 06 solves the refinements of this profile's mesh (max tet volume)
 # 05_balanced_standing: implicit step, end time (the paper: 0.1 s), load ramp (our choice), and a check run at a ten
 # times smaller step
 dt_s: 0.002
