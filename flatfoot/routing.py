@@ -108,9 +108,36 @@ def _signed(samples, P, cap, dims=None):
     ii = i[near]
     if near.any():
         outside[near] = np.einsum("ij,ij->i", P[near] - fine.data[ii], fine_n[ii]) > 0
-    _, j = coarse.query(P[~near], workers=-1)
-    outside[~near] = np.einsum("ij,ij->i", P[~near] - coarse.data[j], coarse_n[j]) > 0
+    far = ~near
+    if dims is not None and min(dims) >= 3 and cap > (np.sqrt(3.0) + 1.0) * _spacing(P, dims):
+        # A far point and its screening point (at its even-rounded index, at most h√3 away) lie on one side: no
+        # surface sample comes within cap of the far one, so (samples every h/2) no surface crosses the segment
+        # between them. So the side is looked up for the far screening points only; the other far points take theirs.
+        sub = _screen_index(dims)
+        lead = far & far[sub]
+        own = lead & (sub == np.arange(len(P)))
+        outside[own] = _coarse_side(coarse, coarse_n, P[own])
+        outside[lead & ~own] = outside[sub[lead & ~own]]
+        far = far & ~lead
+    outside[far] = _coarse_side(coarse, coarse_n, P[far])
     return np.where(near, d, cap), outside
+
+
+def _coarse_side(coarse, coarse_n, X: np.ndarray) -> np.ndarray:
+    """Outside (True) by the normal of the nearest surface vertex: the side of points far from every surface."""
+    _, j = coarse.query(X, workers=-1)
+    return np.einsum("ij,ij->i", X - coarse.data[j], coarse_n[j]) > 0
+
+
+def _spacing(P: np.ndarray, dims) -> float:
+    """Grid spacing of the grid points P (C order, shape ``dims``)."""
+    return float(np.linalg.norm(P[dims[1] * dims[2]] - P[0]))
+
+
+def _screen_index(dims) -> np.ndarray:
+    """For every point of a C-order grid of shape ``dims``, the flat index of its screening point (even-rounded)."""
+    ijk = np.indices(dims).reshape(3, -1)
+    return np.ravel_multi_index((ijk[0] // 2 * 2, ijk[1] // 2 * 2, ijk[2] // 2 * 2), dims)
 
 
 def _graph(free: np.ndarray, spacing: float) -> tuple[sp.csr_matrix, np.ndarray]:

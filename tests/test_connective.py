@@ -392,20 +392,24 @@ def test_rules_give_the_same_structures_on_a_moved_and_scaled_copy(phantom_surfa
 
 
 def test_screened_grid_distances_equal_the_plain_query():
-    """routing._signed on a grid screens far points out on a half-resolution grid first; the distances and sides
-    must be exactly those of querying every point."""
+    """routing._signed on a grid screens far points out on a half-resolution grid first, and far points take the
+    side of their screening point; the distances and sides must be exactly those of querying every point, for
+    disjoint surfaces (as bones and structures are) convex or not, and the sides those of a ray test."""
     from flatfoot import levelset, routing
 
     rng = np.random.default_rng(3)
     meshes = [trimesh.creation.icosphere(3, radius=r).apply_translation(c)
-              for r, c in ((6.0, (0, 0, 0)), (3.0, (9.0, 2.0, 1.0)))]
+              for r, c in ((4.0, (0, 0, 0)), (3.0, (9.0, 2.0, 1.0)))]
+    meshes.append(trimesh.creation.torus(3.0, 1.2).apply_translation((-2.0, 6.0, 6.0)))  # not convex
     R = trimesh.transformations.rotation_matrix(0.4, [1.0, 2.0, 0.5])[:3, :3]
     for h, dims in ((1.25, (17, 14, 12)), (0.9, (24, 21, 19))):
         lo = np.array([-10.0, -8.0, -8.0]) + rng.normal(size=3)
         P = levelset.grid_points(lo, h, dims).reshape(-1, 3) @ R
         samples = routing._samples(meshes, P.min(0), P.max(0), h / 2)
-        for cap in (1.5, 3.0):
+        outside = ~np.any([m.contains(P) for m in meshes], axis=0)
+        for cap in (1.5, 3.0, 4.5):  # the larger caps also take far points' sides from their screening points
             d0, o0 = routing._signed(samples, P, cap)
             d1, o1 = routing._signed(samples, P, cap, dims)
             assert np.array_equal(d0, d1) and np.array_equal(o0, o1)
-            assert 0.05 < (d0 < cap).mean() < 0.6  # both near and far points are in the test
+            assert 0.1 < (d0 < cap).mean() < 0.7  # both near and far points are in the test
+            assert (o1 != outside).mean() < 0.002
