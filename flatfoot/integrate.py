@@ -293,12 +293,18 @@ def initial_state(model: Model) -> State:
     return state
 
 
+def _dot(a: np.ndarray, b: np.ndarray) -> float:
+    """a · b without BLAS. Measured on the default foot: after a BLAS dot product of two long vectors, the next
+    PARDISO solve took 23–26 ms instead of 7 ms (2 cores), so the time loop keeps BLAS out of its vector sums."""
+    return float(np.einsum("i,i->", a, b))
+
+
 def energies(model: Model, s: State) -> tuple[float, float, float]:
     """(kinetic, strain, contact) energy in J; kinetic includes the ground block."""
-    kinetic = 0.5 * s.v @ (model.M @ s.v)
+    kinetic = 0.5 * _dot(s.v, model.M @ s.v)
     if model.ground is not None:
         kinetic += 0.5 * model.ground.mass_kg * s.ground_w ** 2
-    strain = 0.5 * s.u @ (model.K @ s.u)
+    strain = 0.5 * _dot(s.u, model.K @ s.u)
     contact = 0.0
     if model.contact is not None:
         d = penetration(model.normal_heights(s.u), s.ground_z)
@@ -397,13 +403,13 @@ def simulate(model: Model, dt: float, t_end: float, record_every: int = 1, progr
         new, active = step(st, s, active)
         du = new.u - s.u
         lam = 0.5 * (model.load_factor(s.t) + model.load_factor(new.t))  # the forces' mean over the step
-        work += lam * float(model.f_ext @ du)
+        work += lam * _dot(model.f_ext, du)
         if model.ground is not None:
             work += lam * model.ground.force_N * (new.ground_z - s.ground_z)
         if len(model.constraints.dofs):
             work += float(new.reactions @ du[model.constraints.dofs])
         if model.linear is not None:
-            work += float((model.linear.A @ new.linear_L) @ du)
+            work += _dot(model.linear.A @ new.linear_L, du)
         s = new
         if not (np.isfinite(s.u).all() and np.isfinite(s.v).all()):
             raise SimulationDiverged(f"NaN or infinite displacement at t = {s.t:.6g} s (step {k}); "

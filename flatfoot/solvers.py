@@ -3,8 +3,8 @@
 Order of preference (``FLATFOOT_SOLVER`` = ``pardiso`` | ``cholmod`` | ``superlu`` forces one):
 
 1. MKL PARDISO through pypardiso (pip only), SPD mode (mtype 2) on the upper triangle, parallel
-   nested-dissection ordering; the solve phase is called directly so repeated solves skip
-   pypardiso's matrix comparison;
+   nested-dissection ordering and parallel forward/backward substitution; the solve phase is called directly so
+   repeated solves skip pypardiso's matrix comparison;
 2. CHOLMOD supernodal through scikit-sparse, where it is installed (needs Debian's SuiteSparse);
 3. scipy's SuperLU with a symmetric ordering — always available, 10–20× slower to factorise.
 """
@@ -46,6 +46,9 @@ def _pardiso(A: sp.csr_matrix) -> Factor:
 
     solver = pypardiso.PyPardisoSolver(mtype=2)
     solver.set_iparm(1, 3)  # parallel (OpenMP) nested dissection: measured 3.7× faster multi-column solves
+    # parallel forward/backward substitution (iparm[24] = 1): on the default foot's step matrix (35k DOFs, 2 cores)
+    # one solve 21.9 → 7.8 ms, a block of 256 columns 0.86 → 0.51 s, residuals alike (≈ 1e-10)
+    solver.set_iparm(24, 1)
     upper = sp.triu(A, format="csr")
     upper.sort_indices()
     solver.factorize(upper)  # phases 11 + 22 (analysis, numerical factorisation)
