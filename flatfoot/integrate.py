@@ -367,6 +367,8 @@ def simulate(model: Model, dt: float, t_end: float, record_every: int = 1, progr
     """
     if dt <= 0 or t_end <= 0:
         raise ValueError(f"dt and t_end must be positive (got dt={dt}, t_end={t_end})")
+    if model.M.nnz == 0:
+        raise ValueError("the model has no mass matrix (a static model): use static_equilibrium")
     t_start = time.perf_counter()
     if stepper is not None and stepper.model is not model:
         if not reusable(stepper, model, dt):

@@ -45,6 +45,8 @@ def _pardiso(A: sp.csr_matrix) -> Factor:
     import pypardiso  # noqa: PLC0415
 
     solver = pypardiso.PyPardisoSolver(mtype=2)
+    # pypardiso searches sys.prefix for MKL on every new solver (0.5 s each); name the library it found for the rest
+    os.environ.setdefault("PYPARDISO_MKL_RT", solver.libmkl._name)
     solver.set_iparm(1, 3)  # parallel (OpenMP) nested dissection: measured 3.7× faster multi-column solves
     # parallel forward/backward substitution (iparm[24] = 1): on the default foot's step matrix (35k DOFs, 2 cores)
     # one solve 21.9 → 7.8 ms, a block of 256 columns 0.86 → 0.51 s, residuals alike (≈ 1e-10)

@@ -15,6 +15,7 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.sparse as sp
 
 from . import assembly, constraints, contact, integrate, loads, paths, pressure
 from .materials import Material, load_materials
@@ -56,12 +57,14 @@ class StandingModel:
 
 
 def build(mesh: VolumeMesh, tendons: dict[str, dict], body_weight_N: float, up: np.ndarray,
-          params: StandingParams | None = None, partial: assembly.PartialMatrices | None = None) -> StandingModel:
+          params: StandingParams | None = None, partial: assembly.PartialMatrices | None = None,
+          static: bool = False) -> StandingModel:
     """The integrator's model of the mesh: K_ela, K_vis, M from the per-material partial matrices (eqs. 1–2),
     CSM constraints on the fixed nodes, tendon forces (``tendons``: chapter 2's ``tendons.json``, forces at the
     chapter's body weight, scaled here by ``body_weight_share``), penalty contact on the plantar nodes and the
     ground pushed along ``up`` by the body weight. ``partial``: the mesh's per-material matrices, when a study
-    builds several models of one mesh (they depend on the mesh only)."""
+    builds several models of one mesh (they depend on the mesh only). ``static``: a model for
+    :func:`integrate.static_equilibrium` only, without K_vis and M (zero matrices; a dynamic run refuses it)."""
     p = params or StandingParams()
     if p.penalty not in ("paper", "area"):
         raise ValueError(f"penalty must be 'paper' or 'area', got {p.penalty!r}")
@@ -83,7 +86,11 @@ def build(mesh: VolumeMesh, tendons: dict[str, dict], body_weight_N: float, up: 
         raise ValueError(f"stabiliser groups {unknown} are not in this mesh (data/anatomy/arch_stabilisers.csv)")
     used = {n: mats[n.split("@")[0]].scaled(stiffness=scale.get(n.split("@")[1], 1.0)) if "@" in n else mats[n]
             for n in names}
-    M = P.M(used) if p.consistent_mass else P.lumped_mass(used)
+    if static:
+        M = C = sp.csr_matrix((3 * len(nodes), 3 * len(nodes)))
+    else:
+        M = P.M(used) if p.consistent_mass else P.lumped_mass(used)
+        C = P.K_vis(used)
     fixed = mesh.node_sets["fixed"]
     cons = constraints.fixed_nodes(fixed, p.omega)
     forces = {}
@@ -105,7 +112,7 @@ def build(mesh: VolumeMesh, tendons: dict[str, dict], body_weight_N: float, up: 
         pc = contact.area_penalty(plantar, area * 1e-6, k_p)
     weight = body_weight_N * p.body_weight_share
     ground = contact.Ground(force_N=weight, mass_kg=p.ground_mass_kg, normal=np.asarray(up, float))
-    model = integrate.Model(nodes, P.K_ela(used), P.K_vis(used), M, cons, f_ext, pc, ground, ramp_s=p.ramp_s)
+    model = integrate.Model(nodes, P.K_ela(used), C, M, cons, f_ext, pc, ground, ramp_s=p.ramp_s)
     return StandingModel(model, weight, forces, plantar, area, used, P, group)
 
 
@@ -187,7 +194,7 @@ def run(mesh: VolumeMesh, tendons: dict[str, dict], body_weight_N: float, axes_l
     ``steppers``: a cache shared by the study's runs, so runs with the same step matrix factorise it once."""
     p = params or StandingParams()
     t0 = time.perf_counter()
-    sm = build(mesh, tendons, body_weight_N, up, p, partial)
+    sm = build(mesh, tendons, body_weight_N, up, p, partial, static=static)
     if static:
         state, hist = integrate.static_equilibrium(sm.model), None
     else:

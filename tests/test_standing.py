@@ -193,3 +193,15 @@ def test_the_stepper_cache_keeps_the_base_runs_stepper_through_other_matrices(bl
     again = cache.get(models["push"], base.dt_s)
     assert cache.hits == 1 and again.factor is first.factor and again.model is models["push"]
     assert again.setup_s["reused"] and again.setup_s["factorisation_s"] == 0.0
+
+
+def test_a_static_model_without_inertia_gives_the_full_models_equilibrium_and_cannot_be_integrated(block_foot):
+    mesh, tendons = block_foot
+    up = np.array([0, 0, 1.0])
+    full = standing.build(mesh, tendons, 40.0, up)
+    bare = standing.build(mesh, tendons, 40.0, up, static=True)
+    assert bare.model.M.nnz == 0 and bare.model.C.nnz == 0 and full.model.M.nnz > 0
+    a, b = integrate.static_equilibrium(full.model), integrate.static_equilibrium(bare.model)
+    assert np.abs(a.u).max() > 0 and np.array_equal(a.u, b.u) and np.array_equal(a.contact_f, b.contact_f)
+    with pytest.raises(ValueError, match="static model"):
+        integrate.simulate(bare.model, 1e-3, 0.01, progress=False)
