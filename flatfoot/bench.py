@@ -152,12 +152,15 @@ def book_rows(profile: str, patient: str = "bodyparts3d_right_foot") -> list[tup
     books = sorted(folder.glob("[0-9][0-9]_*.ipynb"))
     if not books:
         return [(f"book, {profile}, {patient}: not measured", "", f"run `make book PROFILE={profile}` first")]
-    rows, total = [], 0.0
+    rows, total, core = [], 0.0, 0.0
     for nb in books:
         d = float(json.loads(nb.read_text())["metadata"].get("papermill", {}).get("duration") or 0.0)
         total += d
+        core += d if nb.stem < "07" else 0.0
         rows.append((f"book, {profile}: {nb.stem} (s)", f"{d:.1f}", ""))
-    rows.append((f"book, {profile}: all chapters (s)", f"{total:.1f}", "≤ 300" if profile == "paper" else "≤ 180"))
+    target = "≤ 300" if profile == "paper" else "≤ 180"
+    rows.append((f"book, {profile}: chapters 00–06, the paper's sections (s)", f"{core:.1f}", target))
+    rows.append((f"book, {profile}: all chapters, with the surgical sweep (s)", f"{total:.1f}", target))
     return rows
 
 

@@ -315,31 +315,74 @@ def carve_pair(a: trimesh.Trimesh, b: trimesh.Trimesh, gap_mm: float, spacing_mm
 
 
 def carve_gaps(meshes: dict[str, trimesh.Trimesh], min_gap_mm: float = 1.0, spacing_mm: float = 0.25,
-               margin_mm: float = 0.2, verbose: bool = False,
-               axes=None) -> tuple[dict[str, trimesh.Trimesh], GapReport]:
-    """:func:`carve_pair` for every pair closer than ``min_gap_mm`` (``margin_mm`` covers the grid error).
+               margin_mm: float = 0.2, verbose: bool = False, axes=None,
+               workers: int = 1) -> tuple[dict[str, trimesh.Trimesh], GapReport]:
+    """:func:`carve_pair` for every pair closer than ``min_gap_mm`` (``margin_mm`` covers the grid error), closest
+    pair first.
 
     ``axes`` (a :class:`frame.FootAxes`, optional): carve on grids aligned with the foot's own axes instead of the
     scan's, so that the carved volumes do not depend on how the foot lies in the scanner (on grids aligned with
-    the scan, a rotated copy of the default foot lost 10.8 % of its lateral cuneiform instead of 8.7 %)."""
+    the scan, a rotated copy of the default foot lost 10.8 % of its lateral cuneiform instead of 8.7 %).
+
+    ``workers`` > 1: pairs with no bone in common are carved at the same time in that many processes. Each bone
+    still goes through its pairs in the same order, from the same surfaces, so the result is the one-process
+    result exactly."""
     def in_frame(m, to):  # ``to``: axes.local or axes.to_world; without axes nothing moves
         return m if axes is None else trimesh.Trimesh(to(m.vertices), m.faces, process=False)
 
     current = {n: in_frame(m, axes.local if axes is not None else None) for n, m in meshes.items()}
     target = min_gap_mm + margin_mm
     before_pairs = pair_gaps(current, target + 2.0)
-    carved = set()
-    for (a, b), g_before in sorted(before_pairs.items(), key=lambda kv: kv[1]):
-        # a pair neither of whose bones has been carved yet still has its gap of before
-        g_now = proximity.min_gap(current[a], current[b], margin=target + 2.0) if {a, b} & carved else g_before
-        if g_now >= min_gap_mm:
-            continue
-        current[a], current[b] = carve_pair(current[a], current[b], target, spacing_mm)
-        carved |= {a, b}
+    carved: set[str] = set()
+    pending = sorted(before_pairs.items(), key=lambda kv: kv[1])
+
+    def ready():
+        """The next pairs whose bones no running or earlier pending pair holds, after dropping open ones."""
+        taken = set(busy)
+        for item in list(pending):
+            (a, b), g_before = item
+            if {a, b} & taken:
+                taken |= {a, b}
+                continue
+            pending.remove(item)
+            # a pair neither of whose bones has been carved yet still has its gap of before
+            g_now = proximity.min_gap(current[a], current[b], margin=target + 2.0) if {a, b} & carved else g_before
+            if g_now < min_gap_mm:
+                taken |= {a, b}
+                yield a, b, g_now
+
+    def finish(a, b, g_now, result):
+        current[a], current[b] = result
+        carved.update((a, b))
         if verbose:
             g_new = proximity.min_gap(current[a], current[b], margin=target + 2.0)
             print(f"  carved {a} | {b}: {g_now:.2f} → {g_new:.2f} mm", flush=True)
-    # carving only removes bone, so gaps only grow: only pairs with a carved bone need measuring again
+
+    busy: set[str] = set()
+    if workers <= 1 or len(pending) < 2:
+        while pending:
+            for a, b, g_now in ready():
+                finish(a, b, g_now, carve_pair(current[a], current[b], target, spacing_mm))
+                break
+    else:
+        import multiprocessing as mp  # noqa: PLC0415
+        from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait  # noqa: PLC0415
+
+        running = {}
+        with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as pool:
+            while pending or running:
+                for a, b, g_now in ready():
+                    running[pool.submit(carve_pair, current[a], current[b], target, spacing_mm)] = (a, b, g_now)
+                    busy |= {a, b}
+                    if len(running) >= workers:
+                        break
+                if not running:
+                    continue
+                done, _ = wait(running, return_when=FIRST_COMPLETED)
+                for fut in done:
+                    a, b, g_now = running.pop(fut)
+                    busy -= {a, b}
+                    finish(a, b, g_now, fut.result())
     after = min([g for pair, g in before_pairs.items() if not set(pair) & carved]
                 + [g for pair, g in pair_gaps({n: current[n] for n in carved}, target + 2.0).items()]
                 + [proximity.min_gap(current[a], current[b], target + 2.0) for a, b in before_pairs

@@ -507,6 +507,23 @@ def refine(plc: PLC, tendons: dict[str, dict], cut_point: np.ndarray, cut_normal
     return mesh, info
 
 
+def refine_levels(plc: PLC, levels: list[MeshParams], tendons: dict[str, dict], cut_point: np.ndarray,
+                  cut_normal: np.ndarray, up: np.ndarray, node_params: NodeSetParams | None = None,
+                  scale: float = 1.0, workers: int = 2) -> list[tuple[VolumeMesh, dict]]:
+    """:func:`refine` for each of ``levels``, ``workers`` at a time (TetGen runs in a subprocess of its own, so a
+    small level is meshed while a large one is). Returns (mesh, figures) per level, in order; each level's
+    ``meshing_time_s`` is its own wall time, with the others running beside it."""
+    from concurrent.futures import ThreadPoolExecutor  # noqa: PLC0415
+
+    def one(mp):
+        return refine(plc, tendons, cut_point, cut_normal, up, mp, node_params, scale)
+
+    if workers <= 1 or len(levels) < 2:
+        return [one(mp) for mp in levels]
+    with ThreadPoolExecutor(workers) as pool:
+        return list(pool.map(one, levels))
+
+
 # ----------------------------------------------------------------------------- diagnosis
 
 

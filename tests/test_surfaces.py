@@ -196,6 +196,20 @@ def test_carving_opens_an_exact_gap_without_touching_the_rest():
     assert np.abs(proximity.signed_gap(a.vertices[far], a2)).max() < 1e-6
 
 
+def test_carving_pairs_in_two_processes_gives_the_one_process_surfaces_exactly():
+    """Spheres in a chain (a–b–c overlapping, b–c the closest, so a–b waits for it) and a separate pair d–e: the
+    d–e joint is carved beside the chain's; every surface must come out bit for bit as carved one pair at a time."""
+    centres = {"a": (0, 0, 0), "b": (9.2, 0, 0), "c": (18.0, 0, 0), "d": (0, 20, 0), "e": (9.0, 20, 0)}
+    spheres = {n: trimesh.creation.icosphere(subdivisions=3, radius=5.0).apply_translation(c)
+               for n, c in centres.items()}
+    one, rep_one = gaps.carve_gaps(spheres, 1.0, workers=1)
+    two, rep_two = gaps.carve_gaps(spheres, 1.0, workers=2)
+    for n in spheres:
+        assert np.array_equal(one[n].vertices, two[n].vertices) and np.array_equal(one[n].faces, two[n].faces), n
+    assert rep_one.min_gap_after_mm == rep_two.min_gap_after_mm >= 1.0 > rep_one.min_gap_before_mm
+    assert all(rep_one.moved_vertices[n] > 0 for n in spheres)  # every sphere was carved
+
+
 def test_cap_tiling_check_sees_an_overlap(phantom):
     from flatfoot import frame, shank
 

@@ -216,3 +216,18 @@ def test_the_mesh_files_read_back_with_regions_materials_and_node_sets(tmp_path)
     assert grid.n_cells == len(mesh.tets) and set(np.unique(grid.cell_data["material"])) == {
         names.index("soft_tissue") + 1, names.index("bone") + 1}
     assert np.isclose(grid.volume, 40 ** 3)
+
+
+def test_levels_refined_side_by_side_equal_those_refined_one_at_a_time():
+    skin = _grid_box([-20, -20, -20], [20, 20, 20], 4.0)
+    tibia = _grid_box([-8, -8, -4], [8, 8, 20], 4.0)
+    plc = volume.build_plc(skin, {"tibia": tibia}, {})
+    levels = [volume.MeshParams(radius_edge=1.6, min_dihedral_deg=10.0, soft_tissue_max_volume_mm3=a,
+                                bone_max_volume_mm3=a) for a in (40.0, 8.0)]
+    args = ({}, np.array([0, 0, 20.0]), np.array([0, 0, 1.0]), np.array([0, 0, 1.0]))
+    both = volume.refine_levels(plc, levels, *args, workers=2)
+    alone = volume.refine_levels(plc, levels, *args, workers=1)
+    assert len(both[1][0].tets) > 2 * len(both[0][0].tets)  # two different sizes
+    for (m2, _), (m1, _) in zip(both, alone):
+        assert np.array_equal(m2.nodes_mm, m1.nodes_mm) and np.array_equal(m2.tets, m1.tets)
+        assert np.array_equal(m2.region, m1.region) and np.array_equal(m2.node_sets["fixed"], m1.node_sets["fixed"])
