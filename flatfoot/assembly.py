@@ -225,3 +225,21 @@ def assemble_partial(nodes: np.ndarray, tets: np.ndarray, material_of_tet: np.nd
         out.m_unit[name] = np.bincount(tets[sel].ravel(), weights=np.repeat(vol[sel] / 4.0, 4), minlength=len(nodes))
         out.volume[name] = float(vol[sel].sum())
     return out
+
+
+def stiffness(nodes: np.ndarray, tets: np.ndarray, lam: np.ndarray, mu: np.ndarray) -> sp.csr_matrix:
+    """Eq. 1 in one pass, K = Σ_e λ_e J_λ,e + μ_e J_μ,e with per-element moduli ``lam``, ``mu`` (Pa): the same
+    matrix as :meth:`PartialMatrices.K_ela`, without keeping per-material partial matrices (a single static
+    solve on a fine mesh; 709k tets and 10 materials: about half the time)."""
+    nodes = np.asarray(nodes, dtype=float)
+    tets = np.asarray(tets, dtype=np.int64)
+    G, vol = tet_geometry(nodes, tets)
+    pattern = build_pattern(tets, len(nodes))
+    VG_lam, VG_mu = G * (vol * lam)[:, None, None], G * (vol * mu)[:, None, None]
+    blocks = np.empty((pattern.n_blocks, 3, 3))
+    for a in range(3):
+        for b in range(3):
+            blocks[:, a, b] = pattern.block_sum(VG_lam[:, :, None, a] * G[:, None, :, b]
+                                                + VG_mu[:, :, None, b] * G[:, None, :, a])
+    blocks += pattern.block_sum(np.einsum("epa,eqa->epq", VG_mu, G))[:, None, None] * np.eye(3)
+    return pattern.matrix(pattern.csr_data(blocks))

@@ -748,23 +748,27 @@ def check(structures: dict[str, Structure], bones: dict[str, trimesh.Trimesh], s
     """Per structure: closed, faces crossing a bone, crossing another structure, depth inside the skin."""
     rows = []
     free = {n: _free_part(s) for n, s in structures.items()}
+    own = {n: intersect.intersecting_faces(m) for n, m in free.items()}  # each surface's own crossings, once
+    own_bone: dict[str, int] = {}
     crossings = {n: 0 for n in structures}
     names = list(structures)
     for i, a in enumerate(names):
         for b in names[i + 1:]:
             if intersect.boxes_overlap(structures[a].mesh, structures[b].mesh):
-                k = intersect.intersecting_faces(free[a], free[b]) - intersect.intersecting_faces(free[a]) \
-                    - intersect.intersecting_faces(free[b])
+                k = intersect.intersecting_faces(free[a], free[b]) - own[a] - own[b]
                 if k > 0:
                     crossings[a] += k
                     crossings[b] += k
     for name, s in structures.items():
-        bone_hits = sum(intersect.intersecting_faces(free[name], m) - intersect.intersecting_faces(m)
-                        for bn, m in bones.items() if intersect.boxes_overlap(s.mesh, m))
-        own = intersect.intersecting_faces(free[name])
+        bone_hits = 0
+        for bn, m in bones.items():
+            if intersect.boxes_overlap(s.mesh, m):
+                if bn not in own_bone:
+                    own_bone[bn] = intersect.intersecting_faces(m)
+                bone_hits += intersect.intersecting_faces(free[name], m) - own_bone[bn]
         ok_skin, depth = _inside_skin(s.mesh, skin, skin_margin_mm)
         rows.append({"structure": name, "closed": bool(s.mesh.is_watertight and s.mesh.is_winding_consistent),
-                     "self_intersecting_faces": own, "bone_crossing_faces": bone_hits,
+                     "self_intersecting_faces": own[name], "bone_crossing_faces": bone_hits,
                      "structure_crossing_faces": crossings[name], "skin_depth_mm": depth, "inside_skin": ok_skin})
     return pd.DataFrame(rows).set_index("structure")
 

@@ -52,7 +52,7 @@ class StandingModel:
     plantar: np.ndarray  #: plantar (contact candidate) node ids
     plantar_area_mm2: np.ndarray
     materials: dict[str, Material]  #: by stiffness group (:func:`stiffness_groups`)
-    partial: assembly.PartialMatrices
+    partial: assembly.PartialMatrices | None  #: None for a static model assembled directly
     groups: list[str]  #: stiffness group per region
 
 
@@ -64,7 +64,8 @@ def build(mesh: VolumeMesh, tendons: dict[str, dict], body_weight_N: float, up: 
     chapter's body weight, scaled here by ``body_weight_share``), penalty contact on the plantar nodes and the
     ground pushed along ``up`` by the body weight. ``partial``: the mesh's per-material matrices, when a study
     builds several models of one mesh (they depend on the mesh only). ``static``: a model for
-    :func:`integrate.static_equilibrium` only, without K_vis and M (zero matrices; a dynamic run refuses it)."""
+    :func:`integrate.static_equilibrium` only, without K_vis and M (zero matrices; a dynamic run refuses it), its
+    K_ela assembled in one pass (:func:`assembly.stiffness`) unless ``partial`` is given."""
     p = params or StandingParams()
     if p.penalty not in ("paper", "area"):
         raise ValueError(f"penalty must be 'paper' or 'area', got {p.penalty!r}")
@@ -77,8 +78,9 @@ def build(mesh: VolumeMesh, tendons: dict[str, dict], body_weight_N: float, up: 
     names = sorted(set(group))
     code = np.array([names.index(g) for g in group])[mesh.region]
     nodes = mesh.nodes_m
-    P = partial if partial is not None else assembly.assemble_partial(nodes, mesh.tets, code, names)
-    if P.names != names:
+    # a static model on its own is assembled directly; otherwise the partial matrices serve every later model
+    P = partial if partial is not None or static else assembly.assemble_partial(nodes, mesh.tets, code, names)
+    if P is not None and P.names != names:
         raise ValueError(f"the partial matrices are of the groups {P.names}, the mesh's are {names}")
     scale = dict(p.stabiliser_stiffness)
     unknown = sorted(set(scale) - {g.split("@")[1] for g in names if "@" in g})
@@ -88,6 +90,9 @@ def build(mesh: VolumeMesh, tendons: dict[str, dict], body_weight_N: float, up: 
             for n in names}
     if static:
         M = C = sp.csr_matrix((3 * len(nodes), 3 * len(nodes)))
+        if P is None:
+            K = assembly.stiffness(nodes, mesh.tets, np.array([used[n].lam for n in names])[code],
+                                   np.array([used[n].mu for n in names])[code])
     else:
         M = P.M(used) if p.consistent_mass else P.lumped_mass(used)
         C = P.K_vis(used)
@@ -112,7 +117,9 @@ def build(mesh: VolumeMesh, tendons: dict[str, dict], body_weight_N: float, up: 
         pc = contact.area_penalty(plantar, area * 1e-6, k_p)
     weight = body_weight_N * p.body_weight_share
     ground = contact.Ground(force_N=weight, mass_kg=p.ground_mass_kg, normal=np.asarray(up, float))
-    model = integrate.Model(nodes, P.K_ela(used), C, M, cons, f_ext, pc, ground, ramp_s=p.ramp_s)
+    if P is not None:
+        K = P.K_ela(used)
+    model = integrate.Model(nodes, K, C, M, cons, f_ext, pc, ground, ramp_s=p.ramp_s)
     return StandingModel(model, weight, forces, plantar, area, used, P, group)
 
 

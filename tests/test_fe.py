@@ -234,3 +234,21 @@ def test_general_constraint_error_decays_like_csm():
     _, hist, _ = integrate.simulate(model, 1e-5, 0.006, progress=False, initial=s0)
     e = hist["constraint_error_m"] / 1e-4
     np.testing.assert_allclose(e, constraints.csm_decay(hist["t_s"], 1000.0), atol=3e-3)
+
+
+def test_one_pass_stiffness_equals_the_partial_matrices_and_scikit_fem():
+    from flatfoot.verification import elastic, skfem_stiffness
+
+    rng = np.random.default_rng(4)
+    mesh = box_mesh((0.03, 0.02, 0.02), (4, 3, 3))
+    mesh.nodes += rng.uniform(-5e-4, 5e-4, size=mesh.nodes.shape)
+    mesh.material = rng.integers(0, 3, len(mesh.tets))
+    mesh.names = ["bone", "ligament", "soft_tissue"]
+    m = {"bone": elastic(7.3e9, 0.3), "ligament": elastic(2.6e8, 0.4), "soft_tissue": elastic(2.49e6, 0.49)}
+    lam = np.array([m[n].lam for n in mesh.names])[mesh.material]
+    mu = np.array([m[n].mu for n in mesh.names])[mesh.material]
+    K = assembly.stiffness(mesh.nodes, mesh.tets, lam, mu)
+    K_partial = assembly.assemble_partial(mesh.nodes, mesh.tets, mesh.material, mesh.names).K_ela(m)
+    ref = skfem_stiffness(mesh, m)
+    assert sp.linalg.norm(K - K_partial) / sp.linalg.norm(K_partial) < 1e-14
+    assert sp.linalg.norm(K - ref) / sp.linalg.norm(ref) < 1e-12

@@ -202,6 +202,8 @@ def test_a_static_model_without_inertia_gives_the_full_models_equilibrium_and_ca
     bare = standing.build(mesh, tendons, 40.0, up, static=True)
     assert bare.model.M.nnz == 0 and bare.model.C.nnz == 0 and full.model.M.nnz > 0
     a, b = integrate.static_equilibrium(full.model), integrate.static_equilibrium(bare.model)
-    assert np.abs(a.u).max() > 0 and np.array_equal(a.u, b.u) and np.array_equal(a.contact_f, b.contact_f)
+    assert np.abs(a.u).max() > 0 and bare.partial is None  # K_ela assembled in one pass: equal up to rounding
+    assert np.abs(a.u - b.u).max() < 1e-9 * np.abs(a.u).max()
+    assert np.abs(a.contact_f - b.contact_f).max() < 1e-9 * a.contact_f.max()
     with pytest.raises(ValueError, match="static model"):
         integrate.simulate(bare.model, 1e-3, 0.01, progress=False)
