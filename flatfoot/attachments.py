@@ -39,12 +39,15 @@ class Obstacles:
     def __init__(self, meshes: dict[str, trimesh.Trimesh]):
         self.meshes: dict[str, trimesh.Trimesh] = {}
         self._rays: dict[str, trimesh.ray.ray_triangle.RayMeshIntersector] = {}
+        self.version = 0  #: changes whenever a surface is added, so caches of distances know they are stale
+        self.grid_cache: dict = {}  #: routing's distance grids of this set of surfaces (and of the skin)
         for name, mesh in meshes.items():
             self.add(name, mesh)
 
     def add(self, name: str, mesh: trimesh.Trimesh) -> None:
         self.meshes[name] = mesh
         self._rays[name] = trimesh.ray.ray_triangle.RayMeshIntersector(mesh)
+        self.version += 1
 
     def first_hit(self, origins: np.ndarray, direction: np.ndarray, max_dist: float,
                   skip: tuple[str, ...] = ()) -> np.ndarray:

@@ -9,6 +9,7 @@ smoothed, and is continued straight along the cut normal to ``end_gap_mm`` below
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -229,8 +230,24 @@ def _free_grid(anchors: np.ndarray, radius: float, obstacles, skin, params: Rout
     dims = np.ceil((hi_g - lo_g) / h).astype(int) + 1
     P = levelset.grid_points(lo_g, h, dims).reshape(-1, 3) @ R
     lo, hi = P.min(0), P.max(0)
-    d_obs, out_obs = _signed(_samples(obstacles.meshes.values(), lo, hi, h / 2), P, keep_out + 2 * h, tuple(dims))
-    d_skin, out_skin = _signed(_samples([skin], lo, hi, h / 2), P, keep_in + 2 * h, tuple(dims))
+    # the next attempt of a structure often asks for the same grid again (dense rings, a wider margin: the skin's
+    # side is the same), so the distance grids are kept with the obstacles while no surface is added
+    cache = getattr(obstacles, "grid_cache", None)
+    grid = hashlib.sha1(np.ascontiguousarray(P).tobytes()).hexdigest()
+
+    def signed(key, surfaces, cap):
+        if cache is None:
+            return _signed(_samples(surfaces, lo, hi, h / 2), P, cap, tuple(dims))
+        key = (key, grid, float(cap))
+        if key not in cache:
+            while len(cache) >= 8:
+                cache.pop(next(iter(cache)))
+            cache[key] = _signed(_samples(surfaces, lo, hi, h / 2), P, cap, tuple(dims))
+        return cache[key]
+
+    d_obs, out_obs = signed(("obstacles", getattr(obstacles, "version", None)), obstacles.meshes.values(),
+                            keep_out + 2 * h)
+    d_skin, out_skin = signed(("skin", id(skin)), [skin], keep_in + 2 * h)
     free = out_obs & (d_obs >= keep_out) & ~out_skin & (d_skin >= keep_in)
     if allowed is not None:
         free &= allowed(P)

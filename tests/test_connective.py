@@ -413,3 +413,24 @@ def test_screened_grid_distances_equal_the_plain_query():
             assert np.array_equal(d0, d1) and np.array_equal(o0, o1)
             assert 0.1 < (d0 < cap).mean() < 0.7  # both near and far points are in the test
             assert (o1 != outside).mean() < 0.002
+
+
+def test_free_grids_are_reused_only_while_no_obstacle_is_added():
+    from flatfoot import attachments, routing
+
+    ball = trimesh.creation.icosphere(3, radius=4.0)
+    skin = trimesh.creation.icosphere(3, radius=30.0)
+    obstacles = attachments.Obstacles({"ball": ball})
+    anchors = np.array([[-8.0, 0, 0], [8.0, 0, 0]])
+    params = routing.RouteParams(box_margin_mm=6.0)
+    first = routing._free_grid(anchors, 1.0, obstacles, skin, params, 1.0, np.eye(3))
+    n_cached = len(obstacles.grid_cache)
+    again = routing._free_grid(anchors, 1.0, obstacles, skin, params, 1.0, np.eye(3))
+    assert n_cached == 2 and len(obstacles.grid_cache) == 2 and np.array_equal(first[1], again[1])
+    obstacles.add("wall", trimesh.creation.box((2.0, 40.0, 40.0)))  # cuts the box in two
+    after = routing._free_grid(anchors, 1.0, obstacles, skin, params, 1.0, np.eye(3))
+    assert len(obstacles.grid_cache) == 3  # a new obstacle grid; the skin's is reused
+    assert after[1].sum() < first[1].sum() - 100  # the wall's voxels are no longer free
+    plain = routing._free_grid(anchors, 1.0, attachments.Obstacles(dict(obstacles.meshes)), skin, params, 1.0,
+                               np.eye(3))
+    assert np.array_equal(after[1], plain[1])
