@@ -25,16 +25,17 @@ NAME = "volume_mesh"
 
 def save(mesh: VolumeMesh, folder, paraview: bool = True) -> dict[str, Path]:
     """Write ``volume_mesh.npz``, the legend and (``paraview``) ``.vtu``, ``.xdmf`` + ``.h5`` to ``folder``; returns
-    the paths."""
+    the paths. Without the ParaView copies (a mesh for the next chapters only) the npz is not compressed: for 709k
+    tets 0.06 s instead of 1.9 s, 31 MB instead of 11 MB."""
     import io  # noqa: PLC0415
 
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     sets = {f"set:{k}": v for k, v in mesh.node_sets.items()}
     buf = io.BytesIO()
-    np.savez_compressed(buf, nodes_mm=mesh.nodes_mm, tets=mesh.tets, region=mesh.region,
-                        regions=np.array(mesh.regions), materials=np.array(mesh.materials),
-                        plantar_area_mm2=mesh.plantar_area_mm2, **sets)
+    (np.savez_compressed if paraview else np.savez)(
+        buf, nodes_mm=mesh.nodes_mm, tets=mesh.tets, region=mesh.region, regions=np.array(mesh.regions),
+        materials=np.array(mesh.materials), plantar_area_mm2=mesh.plantar_area_mm2, **sets)
     out = {"npz": atomic.write_bytes(folder / f"{NAME}.npz", buf.getvalue())}
     material_names = list(load_materials())
     legend = {"region": {str(k + 1): n for k, n in enumerate(mesh.regions)},

@@ -198,6 +198,12 @@ def test_the_mesh_files_read_back_with_regions_materials_and_node_sets(tmp_path)
     assert back.regions == mesh.regions and back.materials == mesh.materials
     assert {k: v.tolist() for k, v in back.node_sets.items()} == {k: v.tolist() for k, v in mesh.node_sets.items()}
     assert np.array_equal(back.plantar_area_mm2, mesh.plantar_area_mm2)
+    inner = tmp_path / "level"  # a mesh for the next chapters only: no ParaView copies, the same mesh read back
+    volume_io.save(mesh, inner, paraview=False)
+    assert sorted(p.name for p in inner.iterdir()) == ["volume_mesh.npz", "volume_mesh_legend.json"]
+    again = volume_io.load(inner)
+    assert np.array_equal(again.tets, mesh.tets) and np.array_equal(again.region, mesh.region)
+    assert {k: v.tolist() for k, v in again.node_sets.items()} == {k: v.tolist() for k, v in mesh.node_sets.items()}
     names = list(load_materials())
     expect_material = np.array([names.index(m) + 1 for m in mesh.material_of_tet()])
     for suffix in ("vtu", "xdmf"):
