@@ -197,7 +197,7 @@ def ensure_clearance(skin: trimesh.Trimesh, bones: dict[str, trimesh.Trimesh], c
     depth_all = depths(skin)
     start = min(float(d.min()) for d in depth_all.values())
     # Only the skin moves, outward, so the iterations watch the bone vertices near it at the start; every vertex
-    # is measured at the end, and any that came too close joins the watched ones for another round.
+    # is measured at the end, and any that came too close joins the watched ones for another round (three at most).
     watch = {n: d < target + margin for n, d in depth_all.items()}
     directed = [("__skin__", b, 1.0) for b in bones]
     for _ in range(3):
@@ -383,10 +383,10 @@ def carve_gaps(meshes: dict[str, trimesh.Trimesh], min_gap_mm: float = 1.0, spac
                     a, b, g_now = running.pop(fut)
                     busy -= {a, b}
                     finish(a, b, g_now, fut.result())
-    after = min([g for pair, g in before_pairs.items() if not set(pair) & carved]
-                + [g for pair, g in pair_gaps({n: current[n] for n in carved}, target + 2.0).items()]
-                + [proximity.min_gap(current[a], current[b], target + 2.0) for a, b in before_pairs
-                   if len(set((a, b)) & carved) == 1], default=np.inf)
+    # carving only removes bone, so gaps only grow: pairs that were not close stay so, and only pairs with a carved
+    # bone need measuring again
+    after = min((proximity.min_gap(current[a], current[b], target + 2.0) if {a, b} & carved else g
+                 for (a, b), g in before_pairs.items()), default=np.inf)
     # back in the scan's frame; a surface that was not carved is returned as it came
     to_world = axes.to_world if axes is not None else None
     current = {n: in_frame(m, to_world) if n in carved else meshes[n].copy() for n, m in current.items()}

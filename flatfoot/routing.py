@@ -232,12 +232,10 @@ def _free_grid(anchors: np.ndarray, radius: float, obstacles, skin, params: Rout
     lo, hi = P.min(0), P.max(0)
     # the next attempt of a structure often asks for the same grid again (dense rings, a wider margin: the skin's
     # side is the same), so the distance grids are kept with the obstacles while no surface is added
-    cache = getattr(obstacles, "grid_cache", None)
+    cache = obstacles.grid_cache
     grid = hashlib.sha1(np.ascontiguousarray(P).tobytes()).hexdigest()
 
     def signed(key, surfaces, cap):
-        if cache is None:
-            return _signed(_samples(surfaces, lo, hi, h / 2), P, cap, tuple(dims))
         key = (key, grid, float(cap))
         if key not in cache:
             while len(cache) >= 8:
@@ -245,8 +243,7 @@ def _free_grid(anchors: np.ndarray, radius: float, obstacles, skin, params: Rout
             cache[key] = _signed(_samples(surfaces, lo, hi, h / 2), P, cap, tuple(dims))
         return cache[key]
 
-    d_obs, out_obs = signed(("obstacles", getattr(obstacles, "version", None)), obstacles.meshes.values(),
-                            keep_out + 2 * h)
+    d_obs, out_obs = signed(("obstacles", obstacles.version), obstacles.meshes.values(), keep_out + 2 * h)
     d_skin, out_skin = signed(("skin", id(skin)), [skin], keep_in + 2 * h)
     free = out_obs & (d_obs >= keep_out) & ~out_skin & (d_skin >= keep_in)
     if allowed is not None:

@@ -88,11 +88,10 @@ def build(mesh: VolumeMesh, tendons: dict[str, dict], body_weight_N: float, up: 
         raise ValueError(f"stabiliser groups {unknown} are not in this mesh (data/anatomy/arch_stabilisers.csv)")
     used = {n: mats[n.split("@")[0]].scaled(stiffness=scale.get(n.split("@")[1], 1.0)) if "@" in n else mats[n]
             for n in names}
+    K = P.K_ela(used) if P is not None else assembly.stiffness(
+        nodes, mesh.tets, np.array([used[n].lam for n in names])[code], np.array([used[n].mu for n in names])[code])
     if static:
         M = C = sp.csr_matrix((3 * len(nodes), 3 * len(nodes)))
-        if P is None:
-            K = assembly.stiffness(nodes, mesh.tets, np.array([used[n].lam for n in names])[code],
-                                   np.array([used[n].mu for n in names])[code])
     else:
         M = P.M(used) if p.consistent_mass else P.lumped_mass(used)
         C = P.K_vis(used)
@@ -117,8 +116,6 @@ def build(mesh: VolumeMesh, tendons: dict[str, dict], body_weight_N: float, up: 
         pc = contact.area_penalty(plantar, area * 1e-6, k_p)
     weight = body_weight_N * p.body_weight_share
     ground = contact.Ground(force_N=weight, mass_kg=p.ground_mass_kg, normal=np.asarray(up, float))
-    if P is not None:
-        K = P.K_ela(used)
     model = integrate.Model(nodes, K, C, M, cons, f_ext, pc, ground, ramp_s=p.ramp_s)
     return StandingModel(model, weight, forces, plantar, area, used, P, group)
 
