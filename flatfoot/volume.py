@@ -326,7 +326,7 @@ def _rows_in(rows: np.ndarray, table: np.ndarray) -> np.ndarray:
     return np.isin(view(rows), view(table))
 
 
-def heal_regions(mesh: VolumeMesh, plc: PLC) -> int:
+def heal_regions(mesh: VolumeMesh, plc: PLC, neighbours=None) -> int:
     """Make every tet carry the region of the tets it is joined to without crossing an input face.
 
     Region borders are input (PLC) faces, so tets joined through other faces belong to one region. TetGen's
@@ -337,10 +337,11 @@ def heal_regions(mesh: VolumeMesh, plc: PLC) -> int:
     An input face is not always a tet face: where TetGen cannot recover an input triangle as it is, it splits it
     with a Steiner point on the surface (seen on two long coplanar triangles of the phantom's prism-shaped fibula,
     whose tets were then all joined to the soft tissue). So a tet face whose nodes and centroid lie on the input
-    surface (within 1e-6 mm) counts as a border too."""
+    surface (within 1e-6 mm) counts as a border too. ``neighbours``: :func:`face_neighbours` of ``mesh.tets``, when
+    the caller has it."""
     from . import proximity  # noqa: PLC0415
 
-    a, b, shared, _ = face_neighbours(mesh.tets)
+    a, b, shared, _ = neighbours or face_neighbours(mesh.tets)
     border = _rows_in(shared, np.sort(plc.faces, axis=1))
     n_in = len(plc.points_mm)
     on_surface = np.arange(len(mesh.nodes_mm)) < n_in
@@ -363,11 +364,12 @@ def heal_regions(mesh: VolumeMesh, plc: PLC) -> int:
     return changed
 
 
-def split_pockets(mesh: VolumeMesh) -> int:
+def split_pockets(mesh: VolumeMesh, neighbours=None) -> int:
     """Give every soft-tissue component but the largest its own region (``soft_tissue_pocket_<k>``, material soft
     tissue), so that each region is one connected component. A pocket is tissue closed in by bones and structures,
-    e.g. under a ligament that bridges a joint gap. Returns the number of pockets (``mesh`` is changed in place)."""
-    a, b, _, _ = face_neighbours(mesh.tets)
+    e.g. under a ligament that bridges a joint gap. Returns the number of pockets (``mesh`` is changed in place).
+    ``neighbours``: as for :func:`heal_regions`."""
+    a, b, _, _ = neighbours or face_neighbours(mesh.tets)
     soft = np.flatnonzero(np.asarray(mesh.materials) == SOFT_TISSUE)
     in_soft = np.isin(mesh.region, soft)
     keep = in_soft[a] & in_soft[b]
@@ -393,7 +395,8 @@ class NodeSetParams:
 
 
 def node_sets(mesh: VolumeMesh, plc: PLC, cut_point: np.ndarray, cut_normal: np.ndarray, up: np.ndarray,
-              tendon_vertices: dict[str, np.ndarray], params: NodeSetParams | None = None, scale: float = 1.0) -> None:
+              tendon_vertices: dict[str, np.ndarray], params: NodeSetParams | None = None, scale: float = 1.0,
+              neighbours=None) -> None:
     """Fill ``mesh.node_sets`` and ``mesh.plantar_area_mm2`` (in place).
 
     * ``fixed``: nodes of tibia and fibula tets on the shank cut plane (the caps: the paper's fixed boundary).
@@ -402,6 +405,8 @@ def node_sets(mesh: VolumeMesh, plc: PLC, cut_point: np.ndarray, cut_normal: np.
       their tributary areas: a third of each such face's area, projected onto the ground plane (mm²).
     * ``tendon:<name>``: the nodes of each tendon's end face (``tendon_vertices``: that tendon's surface vertex ids,
       as in ``tendons.json``), where its force is applied.
+
+    ``neighbours``: as for :func:`heal_regions`.
     """
     p = params or NodeSetParams()
     cut_normal = np.asarray(cut_normal, float) / np.linalg.norm(cut_normal)
@@ -412,7 +417,7 @@ def node_sets(mesh: VolumeMesh, plc: PLC, cut_point: np.ndarray, cut_normal: np.
         raise VolumeMeshError("no tibia or fibula region: the fixed boundary (their caps on the shank cut) is missing")
     nodes = np.unique(mesh.tets[np.isin(mesh.region, shank)])
     sets["fixed"] = nodes[np.abs((mesh.nodes_mm[nodes] - cut_point) @ cut_normal) < p.on_cut_mm]
-    *_, bnd = face_neighbours(mesh.tets)
+    *_, bnd = neighbours or face_neighbours(mesh.tets)
     X = mesh.nodes_mm[bnd[:, 1:]]
     cross = np.cross(X[:, 1] - X[:, 0], X[:, 2] - X[:, 0])
     area = 0.5 * np.linalg.norm(cross, axis=1)
@@ -499,10 +504,11 @@ def refine(plc: PLC, tendons: dict[str, dict], cut_point: np.ndarray, cut_normal
     level of a convergence study is this on the PLC of the profile's mesh. Returns the mesh and its figures."""
     t0 = time.perf_counter()
     mesh, info = tetrahedralize(plc, params)
-    info["n_healed_tets"] = heal_regions(mesh, plc)
-    info["n_soft_tissue_pockets"] = split_pockets(mesh)
+    nb = face_neighbours(mesh.tets)  # the tets stay as they are below, so their face pairs are found once
+    info["n_healed_tets"] = heal_regions(mesh, plc, nb)
+    info["n_soft_tissue_pockets"] = split_pockets(mesh, nb)
     node_sets(mesh, plc, cut_point, cut_normal, up, {n: t["end_vertices"] for n, t in tendons.items()},
-              node_params, scale)
+              node_params, scale, nb)
     info.update(tetgen_time_s=info["meshing_time_s"], meshing_time_s=time.perf_counter() - t0)
     return mesh, info
 
