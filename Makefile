@@ -21,6 +21,9 @@ PATIENT ?= data/patients/bodyparts3d_right_foot
 PROFILE ?= paper
 # Extra papermill arguments for every notebook, e.g. NB_ARGS="-y 'surgery_variants: [none, mco_8]'"
 NB_ARGS ?=
+# Notebooks executed at the same time (independent chapters only; see READS_ below)
+JOBS    ?= 2
+MAKEFLAGS += --jobs=$(JOBS) --output-sync=line
 # Folder holding known datasets; CI and developers use ../shared/data. Empty: user cache, then download.
 DATA    ?= $(if $(FLATFOOT_DATA),$(FLATFOOT_DATA),$(if $(wildcard ../shared/data),$(abspath ../shared/data),))
 export FLATFOOT_DATA := $(DATA)
@@ -87,8 +90,22 @@ $(RUN)/%.ipynb: notebooks/%.ipynb $(SOURCES) params/$(PROFILE).yaml $(STAMP) $(K
 	$(PY) -m flatfoot.cli check-executed $(@D)/.$(@F).part.ipynb
 	@mv $(@D)/.$(@F).part.ipynb $@
 
-# Each chapter may read what earlier chapters wrote: execute them in order.
-$(foreach pair,$(join $(wordlist 2,999,$(EXECUTED)),$(addprefix :,$(EXECUTED))),$(eval $(pair)))
+# What each chapter reads of the others' outputs: it runs after them and again when one of them changes. Chapters
+# that do not depend on each other run side by side (JOBS, default 2 as the 2-core target machine). Chapters 0 and 4
+# read nothing of the others; they only wait for chapter 1 (its carving keeps both cores busy) and then run beside
+# chapter 2, which uses one core. On the paper profile the sweep (7) runs two variants at a time and waits for
+# chapter 6, so that no other chapter's timings are measured beside its two processes; on the others it runs beside 5, 6.
+READS_02 := 01
+READS_03 := 01 02
+READS_05 := 01 02 03
+READS_06 := 01 02 03 05
+READS_07 := 01 02 03
+AFTER_00 := 01
+AFTER_04 := 01
+AFTER_07 := $(if $(filter paper,$(PROFILE)),06)
+chapter = $(filter $(RUN)/$(1)_%,$(EXECUTED))
+$(foreach c,02 03 05 06 07,$(if $(call chapter,$(c)),$(eval $(call chapter,$(c)): $(foreach r,$(READS_$(c)),$(call chapter,$(r))))))
+$(foreach c,00 04 07,$(if $(call chapter,$(c)),$(eval $(call chapter,$(c)): | $(foreach r,$(AFTER_$(c)),$(call chapter,$(r))))))
 
 # --- the book (Jupyter Book 1.x, execution off, MathJax served locally) ------------------------------------
 BOOK := book/_build/html/.built-$(PROFILE)-$(PATIENT_NAME)

@@ -145,22 +145,40 @@ def standing_rows(profile: str, patient_id: str = "bodyparts3d_right_foot") -> l
             (f"{pre}: static equilibrium (s)", f"{t_static:.2f}", "")]
 
 
+def busy_s(intervals: list[tuple[float, float]]) -> float:
+    """Length of the union of the (start, end) intervals (s): the time during which at least one ran."""
+    total, reach = 0.0, -np.inf
+    for start, end in sorted(intervals):
+        if end > reach:
+            total += end - max(start, reach)
+            reach = end
+    return total
+
+
 def book_rows(profile: str, patient: str = "bodyparts3d_right_foot") -> list[tuple[str, str, str]]:
-    """Each chapter's execution time from papermill's record in the executed notebooks, and their sum (issue 7:
-    the paper-profile book ≤ 5 min; the ci profile of all notebooks ≤ 3 min)."""
+    """Each chapter's execution time from papermill's record in the executed notebooks, their sum, and the wall time
+    while any of them ran (chapters that do not depend on each other run side by side; issue 7: the paper-profile
+    book ≤ 5 min; the ci profile of all notebooks ≤ 3 min)."""
+    from datetime import datetime  # noqa: PLC0415
+
     folder = paths.BUILD / "executed" / profile / patient
     books = sorted(folder.glob("[0-9][0-9]_*.ipynb"))
     if not books:
         return [(f"book, {profile}, {patient}: not measured", "", f"run `make book PROFILE={profile}` first")]
-    rows, total, core = [], 0.0, 0.0
+    rows, spans = [], {}
     for nb in books:
-        d = float(json.loads(nb.read_text())["metadata"].get("papermill", {}).get("duration") or 0.0)
-        total += d
-        core += d if nb.stem < "07" else 0.0
+        pm = json.loads(nb.read_text())["metadata"].get("papermill", {})
+        d = float(pm.get("duration") or 0.0)
+        start = datetime.fromisoformat(pm["start_time"]).timestamp() if pm.get("start_time") else 0.0
+        spans[nb.stem] = (start, start + d)
         rows.append((f"book, {profile}: {nb.stem} (s)", f"{d:.1f}", ""))
     target = "≤ 300" if profile == "paper" else "≤ 180"
-    rows.append((f"book, {profile}: chapters 00–06, the paper's sections (s)", f"{core:.1f}", target))
-    rows.append((f"book, {profile}: all chapters, with the surgical sweep (s)", f"{total:.1f}", target))
+    for what, names in (("chapters 00–06, the paper's sections", [n for n in spans if n < "07"]),
+                        ("all chapters, with the surgical sweep", list(spans))):
+        total = sum(spans[n][1] - spans[n][0] for n in names)
+        rows.append((f"book, {profile}: {what}, sum of the chapters (s)", f"{total:.1f}", ""))
+        rows.append((f"book, {profile}: {what}, wall time while any ran (s)",
+                     f"{busy_s([spans[n] for n in names]):.1f}", target))
     return rows
 
 

@@ -6,14 +6,8 @@ import numpy as np
 import trimesh
 
 
-def lattice_samples(mesh: trimesh.Trimesh, sample_mm: float, lo: np.ndarray | None = None,
-                    hi: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """Points no farther apart than about ``sample_mm`` on the triangles of ``mesh`` (those near the box [lo, hi]
-    if given), and the index of the face each lies on."""
-    faces = np.arange(len(mesh.faces))
-    if lo is not None:
-        centres = mesh.triangles_center
-        faces = faces[np.all((centres >= lo - 5) & (centres <= hi + 5), axis=1)]
+def _lattice(mesh: trimesh.Trimesh, faces: np.ndarray, sample_mm: float) -> tuple[np.ndarray, np.ndarray]:
+    """Barycentric lattice points on the triangles ``faces``, grouped by lattice order, faces in order in each group."""
     tri = mesh.triangles[faces]
     per_tri = np.clip(np.ceil(np.linalg.norm(tri - np.roll(tri, 1, axis=1), axis=2).max(axis=1) / sample_mm), 1, 24)
     points, owner = [np.zeros((0, 3))], [np.zeros(0, dtype=np.int64)]
@@ -25,6 +19,35 @@ def lattice_samples(mesh: trimesh.Trimesh, sample_mm: float, lo: np.ndarray | No
         points.append(np.einsum("pk,fkd->fpd", w, tri[sel]).reshape(-1, 3))
         owner.append(np.repeat(faces[sel], len(w)))
     return np.vstack(points), np.concatenate(owner)
+
+
+def lattice_samples(mesh: trimesh.Trimesh, sample_mm: float, lo: np.ndarray | None = None,
+                    hi: np.ndarray | None = None, cache: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """Points no farther apart than about ``sample_mm`` on the triangles of ``mesh`` (those near the box [lo, hi]
+    if given), and the index of the face each lies on.
+
+    ``cache``: sample the whole surface once and keep it in trimesh's own cache of the mesh (dropped when its vertices
+    or faces change; read-only arrays), then pick the faces near each box from it: for a surface asked again and again
+    for small boxes. The points are the same, in the same order, either way (the lattice of a face does not depend on
+    the other faces)."""
+    faces = np.arange(len(mesh.faces))
+    near = None
+    if lo is not None:
+        centres = mesh.triangles_center
+        near = np.all((centres >= lo - 5) & (centres <= hi + 5), axis=1)
+    if not cache:
+        return _lattice(mesh, faces if near is None else faces[near], sample_mm)
+    key = ("flatfoot_lattice_samples", float(sample_mm))
+    full = mesh._cache[key]
+    if full is None:
+        full = _lattice(mesh, faces, sample_mm)
+        for a in full:
+            a.flags.writeable = False
+        mesh._cache[key] = full
+    if near is None:
+        return full
+    keep = near[full[1]]
+    return full[0][keep], full[1][keep]
 
 
 def surface_tree(mesh: trimesh.Trimesh, lo: np.ndarray, hi: np.ndarray, sample_mm: float):

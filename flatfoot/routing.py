@@ -42,12 +42,15 @@ class RouteParams:
 
 def _mesh_samples(mesh, step):
     """Samples every ``step`` on the mesh with their face normals, and its vertices with their normals; kept in
-    ``mesh.metadata`` so that every route of one build samples each surface once."""
+    trimesh's cache of the mesh (valid while its geometry is), so that every route of one build samples each surface
+    once. Not in ``mesh.metadata``: trimesh deep-copies that into every concatenation of the mesh."""
     key = ("flatfoot_route_samples", round(float(step), 9))
-    if key not in mesh.metadata:
-        x, f = levelset.lattice_samples(mesh, step)
-        mesh.metadata[key] = (x, mesh.face_normals[f], np.asarray(mesh.vertices), np.asarray(mesh.vertex_normals))
-    return mesh.metadata[key]
+    got = mesh._cache[key]
+    if got is None:
+        x, f = levelset.lattice_samples(mesh, step, cache=True)
+        got = (x, mesh.face_normals[f], np.asarray(mesh.vertices), np.asarray(mesh.vertex_normals))
+        mesh._cache[key] = got
+    return got
 
 
 def _samples(meshes, lo, hi, step):

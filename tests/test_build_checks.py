@@ -64,3 +64,52 @@ def test_html_check_finds_remote_assets_and_tracebacks(tmp_path):
     problems = html_problems(tmp_path)
     assert len(problems) == 3
     assert {p.split(":")[0].rsplit("/", 1)[-1] for p in problems} == {"cdn.html", "css.html", "tb.html"}
+
+
+def _make_prerequisites(profile: str) -> dict[str, tuple[set[str], set[str]]]:
+    """Per chapter, the chapters make runs before it: (normal prerequisites, order-only ones), from make's database."""
+    import os
+    import re
+    import subprocess
+
+    from flatfoot import paths
+
+    env = {k: v for k, v in os.environ.items() if not k.startswith("MAKE")}
+    db = subprocess.run(["make", "-pnq", "execute", f"PROFILE={profile}"], cwd=paths.ROOT, capture_output=True,
+                        text=True, env=env).stdout
+    out = {}
+    for line in db.splitlines():
+        m = re.match(rf"build/executed/{profile}/[^/]+/(\d\d)_\w+\.ipynb:\s*(.*)$", line)
+        if m:
+            normal, _, order_only = m.group(2).partition("|")
+            chapters = [set(re.findall(r"executed/\S+/(\d\d)_\w+\.ipynb", part)) for part in (normal, order_only)]
+            out[m.group(1)] = tuple(chapters)
+    return out
+
+
+def test_make_runs_each_chapter_after_every_chapter_it_reads():
+    """Chapters run side by side (make -j): a chapter that reads another's outputs must list it in the Makefile, or
+    it could run before it or miss its changes. What a chapter reads: the other chapters its code cells name."""
+    import re
+
+    from flatfoot import paths
+
+    prereq = _make_prerequisites("ci")
+    assert set(prereq) == {p.stem[:2] for p in (paths.ROOT / "notebooks").glob("[0-9][0-9]_*.ipynb")}
+    for nb in sorted((paths.ROOT / "notebooks").glob("[0-9][0-9]_*.ipynb")):
+        code = "\n".join(c.source for c in nbformat.read(nb, 4).cells if c.cell_type == "code")
+        reads = set(re.findall(r'"(\d\d)_[a-z_]+"', code)) - {nb.stem[:2]}
+        normal, order_only = prereq[nb.stem[:2]]
+        assert reads <= normal, f"{nb.name} reads chapters {sorted(reads - normal)} that the Makefile does not list"
+        assert all(c < nb.stem[:2] for c in normal)  # data flows one way
+    assert prereq["05"][0] == {"01", "02", "03"} and prereq["04"] == prereq["00"] == (set(), {"01"})
+    # the paper sweep's two processes start only after chapter 6, so no other chapter is timed beside them
+    assert _make_prerequisites("paper")["07"] == ({"01", "02", "03"}, {"06"}) and prereq["07"][1] == set()
+
+
+def test_busy_time_is_the_union_of_the_runs():
+    from flatfoot.bench import busy_s
+
+    assert busy_s([(0.0, 10.0), (5.0, 12.0), (20.0, 25.0)]) == 17.0  # overlap counted once, the pause not at all
+    assert busy_s([(2.0, 3.0), (0.0, 10.0)]) == 10.0 and busy_s([]) == 0.0
+    assert busy_s([(0.0, 4.0), (4.0, 6.0)]) == 6.0

@@ -434,3 +434,29 @@ def test_free_grids_are_reused_only_while_no_obstacle_is_added():
     plain = routing._free_grid(anchors, 1.0, attachments.Obstacles(dict(obstacles.meshes)), skin, params, 1.0,
                                np.eye(3))
     assert np.array_equal(after[1], plain[1])
+
+
+def test_cached_surface_samples_equal_fresh_ones_and_follow_the_geometry():
+    """levelset.lattice_samples(cache=True) samples the surface once and picks each box's faces from it: the points
+    must be those of sampling the box's faces alone, in the same order; a moved mesh must be sampled again; and a
+    concatenation must not carry the cache (trimesh deep-copies metadata into it)."""
+    from flatfoot import levelset, routing
+
+    rng = np.random.default_rng(5)
+    mesh = trimesh.creation.icosphere(4, radius=10.0)
+    mesh.vertices *= rng.uniform(0.8, 1.2, size=(1, 3))  # triangles of several lattice orders
+    for _ in range(5):
+        lo = rng.uniform(-12, 4, size=3)
+        hi = lo + rng.uniform(2, 12, size=3)
+        fresh = levelset.lattice_samples(mesh, 0.7, lo, hi)
+        cached = levelset.lattice_samples(mesh, 0.7, lo, hi, cache=True)
+        assert 0 < len(fresh[0]) < len(levelset.lattice_samples(mesh, 0.7)[0])
+        assert np.array_equal(fresh[0], cached[0]) and np.array_equal(fresh[1], cached[1])
+    before = routing._mesh_samples(mesh, 0.5)[0].copy()
+    mesh.vertices += [1.0, 0.0, 0.0]  # trimesh drops its cache when the geometry changes
+    assert np.allclose(routing._mesh_samples(mesh, 0.5)[0], before + [1.0, 0.0, 0.0], rtol=0, atol=1e-12)
+    moved = levelset.lattice_samples(mesh, 0.7, cache=True)[0]
+    assert np.array_equal(moved, levelset.lattice_samples(mesh, 0.7)[0]) and not moved.flags.writeable
+    merged = trimesh.util.concatenate([mesh, trimesh.creation.box((1.0, 1.0, 1.0))])
+    assert not any("flatfoot" in str(k) for k in merged.metadata)
+    assert len(routing._mesh_samples(merged, 0.5)[0]) > len(routing._mesh_samples(mesh, 0.5)[0])
