@@ -35,6 +35,7 @@ class SurfaceParams:
     skin_node_weight: float = 0.4  #: skin node density relative to the bones' (it is smoother)
     max_hausdorff_mm: float = 1.0  #: a surface simplified farther than this from its source gets more nodes
     carve_margin_mm: float = 0.05  #: carve this much wider than the gap (the vertex step closes the rest)
+    carve_spacing_mm: float = 0.25  #: grid of the signed distances the joint gaps are carved on (profile parameter)
     carve_workers: int = 2  #: processes carving joints with no bone in common at once (same result as one)
     max_outside_fraction: float = 0.5  #: a bone with more of its surface outside the skin is refused
     volume_clear_margin_mm: float = 0.5  #: volume restored after gap repair only this far beyond the gap
@@ -136,8 +137,8 @@ def prepare_surfaces(patient: Patient, params: SurfaceParams | None = None, verb
                                                           * axes.up, cap=False)
     trimmed_skin.merge_vertices()
     before_nodes = sum(len(m.vertices) for m in segs.values()) + len(trimmed_skin.vertices)
-    gapped, gap_rep = gaps.carve_gaps(segs, params.min_gap_mm, margin_mm=params.carve_margin_mm, axes=axes,
-                                      workers=params.carve_workers)
+    gapped, gap_rep = gaps.carve_gaps(segs, params.min_gap_mm, spacing_mm=params.carve_spacing_mm,
+                                      margin_mm=params.carve_margin_mm, axes=axes, workers=params.carve_workers)
     _log(f"joint gaps: {gap_rep.min_gap_before_mm:.2f} → {gap_rep.min_gap_after_mm:.2f} mm", t0, verbose)
     cleared, clear_rep = gaps.ensure_clearance(trimmed_skin, gapped, params.min_skin_clearance_mm)
     _log(f"skin clearance: {clear_rep['min_clearance_before_mm']:.2f} → {clear_rep['min_clearance_after_mm']:.2f} mm",

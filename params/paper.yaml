@@ -11,6 +11,7 @@ min_skin_clearance_mm: 1.0
 surface_node_budget: 5500   # with TetGen's q 3 below: within 15 % of the paper's 13,830 nodes and 66,051 tets
 skin_node_weight: 0.2       # skin node density relative to the bones' (smooth: fewer nodes)
 keep_phalanges_separate: false
+carve_spacing_mm: 0.25     # grid of the joint-gap carving (finer: closer to the exact offset bisector, slower)
 # 03_volume_mesh: TetGen bounds (radius-edge, dihedral), largest tets per material (0: none), contact candidates,
 # and the largest tets of the finer levels for the convergence study (about 3x and 10x the paper's tets)
 volume_radius_edge: 3.0
