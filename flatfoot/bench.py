@@ -145,6 +145,35 @@ def standing_rows(profile: str, patient_id: str = "bodyparts3d_right_foot") -> l
             (f"{pre}: static equilibrium (s)", f"{t_static:.2f}", "")]
 
 
+def machine_rows() -> list[tuple[str, str, str]]:
+    """What this machine is and how fast, so that book times from different machines can be compared: the CPU model,
+    a pure-Python loop and a 2000³ matrix product (the FE floors of ``../shared/research/performance.md`` were measured
+    on a Sapphire-Rapids Xeon reaching 123 GFLOP/s in numpy's dgemm on 2 threads, at 4000³)."""
+    import platform  # noqa: PLC0415
+
+    model = platform.processor() or "unknown"
+    cpuinfo = Path("/proc/cpuinfo")
+    if cpuinfo.is_file():
+        names = [line.split(":", 1)[1].strip() for line in cpuinfo.read_text().splitlines()
+                 if line.startswith("model name")]
+        model = f"{names[0]} × {len(names)}" if names else model
+    t0 = time.perf_counter()
+    total = 0
+    for i in range(2_000_000):
+        total += i
+    loop_s = time.perf_counter() - t0
+    a = np.random.default_rng(0).random((2000, 2000))
+    a @ a  # first touch
+    best = np.inf
+    for _ in range(3):
+        t0 = time.perf_counter()
+        a @ a
+        best = min(best, time.perf_counter() - t0)
+    return [("machine: CPU", model, ""),
+            ("machine: pure-Python loop, 2·10⁶ additions (s)", f"{loop_s:.3f}", ""),
+            ("machine: numpy dgemm 2000³ (GFLOP/s)", f"{2 * 2000 ** 3 / best / 1e9:.0f}", "")]
+
+
 def busy_s(intervals: list[tuple[float, float]]) -> float:
     """Length of the union of the (start, end) intervals (s): the time during which at least one ran."""
     total, reach = 0.0, -np.inf
@@ -183,7 +212,7 @@ def book_rows(profile: str, patient: str = "bodyparts3d_right_foot") -> list[tup
 
 
 def main(profile: str = "paper", sizes: tuple[str, ...] = ("paper", "10x")) -> int:
-    rows: list[tuple[str, str, str]] = []
+    rows: list[tuple[str, str, str]] = machine_rows()
     with tempfile.TemporaryDirectory() as tmp:
         folder = _timed("phantom: generate patient folder (s)", lambda: write_phantom(Path(tmp) / "phantom"), rows)
         ph = _timed("phantom: load + validate (s)", lambda: load_patient(folder), rows)

@@ -41,16 +41,34 @@ class RouteParams:
 
 
 def _mesh_samples(mesh, step):
-    """Samples every ``step`` on the mesh with their face normals, and its vertices with their normals; kept in
-    trimesh's cache of the mesh (valid while its geometry is), so that every route of one build samples each surface
-    once. Not in ``mesh.metadata``: trimesh deep-copies that into every concatenation of the mesh."""
+    """Samples every ``step`` on the mesh with their face normals, and its vertices with their normals; then, to find
+    the samples in a box quickly, the samples' order by face (with each face's first position in it) and each face's
+    bounding box. Kept in trimesh's cache of the mesh (valid while its geometry is), so that every route of one build
+    samples each surface once; not in ``mesh.metadata``, which trimesh deep-copies into every concatenation."""
     key = ("flatfoot_route_samples", round(float(step), 9))
     got = mesh._cache[key]
     if got is None:
         x, f = levelset.lattice_samples(mesh, step, cache=True)
-        got = (x, mesh.face_normals[f], np.asarray(mesh.vertices), np.asarray(mesh.vertex_normals))
+        by_face = np.argsort(f, kind="stable")
+        first = np.searchsorted(f[by_face], np.arange(len(mesh.faces) + 1))
+        tri = mesh.triangles
+        got = (x, mesh.face_normals[f], np.asarray(mesh.vertices), np.asarray(mesh.vertex_normals), by_face, first,
+               tri.min(axis=1), tri.max(axis=1))
         mesh._cache[key] = got
     return got
+
+
+def _in_box(samples, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Indices, in order, of the samples (from :func:`_mesh_samples`) inside the box [lo, hi]. A sample lies in its
+    face's bounding box, so only the samples of faces whose bounding box meets the box are tested."""
+    x, _, _, _, by_face, first, f_lo, f_hi = samples
+    faces = np.flatnonzero(np.all((f_hi >= lo) & (f_lo <= hi), axis=1))
+    counts = first[faces + 1] - first[faces]
+    if not counts.sum():
+        return np.zeros(0, dtype=np.int64)
+    offsets = np.repeat(first[faces] - np.r_[0, np.cumsum(counts)[:-1]], counts)
+    idx = by_face[offsets + np.arange(counts.sum())]
+    return np.sort(idx[np.all((x[idx] >= lo) & (x[idx] <= hi), axis=1)])
 
 
 def _samples(meshes, lo, hi, step):
@@ -59,12 +77,13 @@ def _samples(meshes, lo, hi, step):
     (also when no surface comes near the box: a box deep inside the skin is inside it)."""
     pts, nrm, vx, vn = [], [], [], []
     for m in meshes:
-        x, xn, v, n = _mesh_samples(m, step)
+        samples = _mesh_samples(m, step)
+        x, xn, v, n = samples[:4]
         vx.append(v)
         vn.append(n)
         if not box_meets(m, lo, hi):
             continue
-        keep = np.all((x >= lo - 2 * step) & (x <= hi + 2 * step), axis=1)
+        keep = _in_box(samples, lo - 2 * step, hi + 2 * step)
         pts.append(x[keep])
         nrm.append(xn[keep])
     if not vx:

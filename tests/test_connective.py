@@ -460,3 +460,22 @@ def test_cached_surface_samples_equal_fresh_ones_and_follow_the_geometry():
     merged = trimesh.util.concatenate([mesh, trimesh.creation.box((1.0, 1.0, 1.0))])
     assert not any("flatfoot" in str(k) for k in merged.metadata)
     assert len(routing._mesh_samples(merged, 0.5)[0]) > len(routing._mesh_samples(mesh, 0.5)[0])
+
+
+def test_samples_in_a_box_are_found_through_their_faces_exactly():
+    """routing._in_box looks only at the samples of faces whose bounding box meets the box: it must give exactly the
+    samples a test of every sample gives, in their order."""
+    from flatfoot import routing
+
+    rng = np.random.default_rng(8)
+    mesh = trimesh.creation.torus(9.0, 3.0)
+    samples = routing._mesh_samples(mesh, 0.4)
+    x, found = samples[0], 0
+    for _ in range(20):
+        lo = rng.uniform(-14, 10, size=3)
+        hi = lo + rng.uniform(0.5, 15, size=3)
+        every = np.flatnonzero(np.all((x >= lo) & (x <= hi), axis=1))
+        assert np.array_equal(routing._in_box(samples, lo, hi), every)
+        found += len(every) > 0
+    assert found >= 10
+    assert len(routing._in_box(samples, np.full(3, 50.0), np.full(3, 60.0))) == 0
