@@ -10,6 +10,7 @@ surface_node_budget: 3000
 skin_node_weight: 0.2
 keep_phalanges_separate: false
 carve_spacing_mm: 0.5      # paper: 0.25; the carving's grid error is then up to about 0.25 mm, closed by the vertex step
+attempts: 8                # 02: placements tried per structure (paper: 24); a failing one tries them all
 volume_radius_edge: 2.0
 volume_min_dihedral_deg: 10.0
 volume_soft_tissue_max_volume_mm3: 0.0
