@@ -151,12 +151,10 @@ def machine_rows() -> list[tuple[str, str, str]]:
     on a Sapphire-Rapids Xeon reaching 123 GFLOP/s in numpy's dgemm on 2 threads, at 4000³)."""
     import platform  # noqa: PLC0415
 
-    model = platform.processor() or "unknown"
     cpuinfo = Path("/proc/cpuinfo")
-    if cpuinfo.is_file():
-        names = [line.split(":", 1)[1].strip() for line in cpuinfo.read_text().splitlines()
-                 if line.startswith("model name")]
-        model = f"{names[0]} × {len(names)}" if names else model
+    names = [line.split(":", 1)[1].strip() for line in cpuinfo.read_text().splitlines()
+             if line.startswith("model name")] if cpuinfo.is_file() else []
+    model = f"{names[0]} × {len(names)}" if names else (platform.processor() or "unknown")
     t0 = time.perf_counter()
     total = 0
     for i in range(2_000_000):

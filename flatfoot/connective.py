@@ -244,8 +244,9 @@ def strap(bones: dict[str, trimesh.Trimesh], pa: Patch, pb: Patch, n: np.ndarray
     if rows:
         lo, hi = verts.min(0) - 2.0, verts.max(0) + 2.0
         step = p.terrain_sample_mm * scale
-        terrain = np.vstack([levelset.lattice_samples(m_, step, lo, hi, cache=True)[0] for m_ in obstacles.meshes.values()
-                             if intersect.box_meets(m_, lo, hi)] + [np.zeros((0, 3))])
+        near = [m_ for m_ in obstacles.meshes.values() if intersect.box_meets(m_, lo, hi)]
+        terrain = np.vstack([levelset.lattice_samples(m_, step, lo, hi, cache=True)[0] for m_ in near]
+                            + [np.zeros((0, 3))])
         movable = np.zeros(len(verts))
         movable[len(xa) + len(xb):] = 1.0
         verts = _raise_over(verts, bridge, movable, n, d, e, terrain, p.clearance_mm * scale,
