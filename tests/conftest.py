@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import os
 import shutil
+import subprocess
 from pathlib import Path
 
 import pytest
@@ -57,3 +59,10 @@ def in_background(fn, *args):
     future = pool.submit(fn, *args)
     pool.shutdown(wait=False)
     return future
+
+
+def make(*args: str) -> subprocess.CompletedProcess:
+    """Run the project's make (without the calling make's flags, so the Makefile's own defaults hold)."""
+    env = {k: v for k, v in os.environ.items() if not k.startswith("MAKE")}
+    return subprocess.run(["make", "--no-print-directory", *args], cwd=paths.ROOT, capture_output=True, text=True,
+                          env=env, timeout=900)

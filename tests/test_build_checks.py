@@ -68,15 +68,11 @@ def test_html_check_finds_remote_assets_and_tracebacks(tmp_path):
 
 def _make_prerequisites(profile: str) -> dict[str, tuple[set[str], set[str]]]:
     """Per chapter, the chapters make runs before it: (normal prerequisites, order-only ones), from make's database."""
-    import os
     import re
-    import subprocess
 
-    from flatfoot import paths
+    from conftest import make
 
-    env = {k: v for k, v in os.environ.items() if not k.startswith("MAKE")}
-    db = subprocess.run(["make", "-pnq", "execute", f"PROFILE={profile}"], cwd=paths.ROOT, capture_output=True,
-                        text=True, env=env).stdout
+    db = make("-pnq", "execute", f"PROFILE={profile}").stdout
     out = {}
     for line in db.splitlines():
         m = re.match(rf"build/executed/{profile}/[^/]+/(\d\d)_\w+\.ipynb:\s*(.*)$", line)

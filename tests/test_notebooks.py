@@ -7,15 +7,15 @@ re-executes a notebook only when one of its inputs changed.
 from __future__ import annotations
 
 import json
-import os
 import re
 import shutil
-import subprocess
 from pathlib import Path
 
 import pytest
 
 from flatfoot import paths
+
+from conftest import make
 
 NOTEBOOKS = sorted(p.stem for p in (paths.ROOT / "notebooks").glob("[0-9][0-9]_*.ipynb"))
 #: The summary.json keys each chapter must write (named in the issues; keep them stable).
@@ -46,12 +46,6 @@ SUMMARY_KEYS = {
     "04_fe_formulation": {"K_vs_skfem_rel_diff", "patch_test_max_error", "bar_rel_error", "csm_decay_max_deviation",
                           "block_force_balance_error_pct", "assembly_s", "factorisation_s", "solve_step_s", "solver"},
 }
-
-
-def make(*args: str) -> subprocess.CompletedProcess:
-    env = {k: v for k, v in os.environ.items() if not k.startswith("MAKE")}
-    return subprocess.run(["make", "--no-print-directory", *args], cwd=paths.ROOT, capture_output=True, text=True,
-                          env=env, timeout=900)
 
 
 def summary(patient_id: str, notebook: str, profile: str = "ci") -> dict:
