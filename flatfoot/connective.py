@@ -49,6 +49,9 @@ class ConnectiveParams:
     max_plug_gap_mm: float = 8.0  #: interosseous ligaments span at most this joint gap
     min_thickness_fraction: float = 0.5  #: a strap may thin to this fraction of its thickness under thin skin
     attempts: int = 24  #: candidate placements tried per structure before giving up
+    repair_passes: int = 4  #: raises of a strap's bridge vertices whose faces still cross something
+    repair_step_mm: float = 0.5  #: each such raise
+    repair_max_faces: int = 40  #: no raise where more faces than this cross (seen: none of those became clean)
     min_facing_cos: float = 0.3  #: patch faces face the side direction at least this much (normal · n)
     min_patch_separation_mm: float = 8.0  #: a strap's two attachment vertices lie this far apart across n
     band_attempts: int = 8  #: where no strap is clean: round-band placements tried per band radius
@@ -72,6 +75,7 @@ class Structure:
     patch_ranges: tuple[tuple[int, int], ...] = ()  #: vertex ranges of ``mesh`` copied from each patch's bone
     end_direction: np.ndarray | None = None  #: tendons: unit pull direction at the proximal end
     end_vertices: np.ndarray | None = None  #: tendons: indices of the proximal end-face vertices in ``mesh``
+    crossings: int | None = None  #: straps: free faces crossing something when built (None: not yet tested)
 
 
 @dataclass
@@ -202,7 +206,9 @@ def strap(bones: dict[str, trimesh.Trimesh], pa: Patch, pb: Patch, n: np.ndarray
     common convex hull) are joined by rows of points across the gap — one ``edge_row_mm`` off each arc, the others
     every ``row_spacing_mm`` — each lifted ``clearance_mm`` clear of every bone and earlier structure below it.
     That sheet (patches + bridge) is a height field along n; it is thickened by ``thickness`` along n — thinner
-    (down to ``min_thickness_fraction``) where the skin is nearer than that plus ``skin_clearance_mm``.
+    (down to ``min_thickness_fraction``) where the skin is nearer than that plus ``skin_clearance_mm``. Bridge faces
+    that still cross something are then raised by ``_repair_crossings``; the fourth value returned is how many free
+    faces cross something in the end (None where the strap has no bridge rows and was not tested).
     """
     ma, mb = bones[pa.bone], bones[pb.bone]
     d, e = _chart(n, ma.vertices[pa.vertex], mb.vertices[pb.vertex])
@@ -258,8 +264,40 @@ def strap(bones: dict[str, trimesh.Trimesh], pa: Patch, pb: Patch, n: np.ndarray
         raise ValueError(f"has only {max(room.min(), 0.0):.1f} mm of soft tissue under the skin")
     t = np.minimum(thickness, room)
     solid = lofts.prism(verts, sheet, n, t)
+    crossings = None
+    if rows:
+        solid, verts, crossings = _repair_crossings(solid, verts, sheet, n, t, len(fa) + len(fb), len(xa) + len(xb),
+                                                    obstacles, p, scale)
+        rows = [verts[o:o + m] for o in offs]
     line = np.vstack([xa[loop_a].mean(0)] + [r.mean(0) for r in rows] + [xb[loop_b].mean(0)]) + t.mean() / 2 * n
-    return solid, line, ((0, len(xa)), (len(xa), len(xa) + len(xb)))
+    return solid, line, ((0, len(xa)), (len(xa), len(xa) + len(xb))), crossings
+
+
+def _repair_crossings(solid, verts, sheet, n, t, n_patch_faces, n_fixed, obstacles, p, scale):
+    """Raise the bridge vertices of the faces that still cross a bone, a structure or the strap itself after
+    ``_raise_over`` by ``repair_step_mm``, at most ``repair_passes`` times, while at most ``repair_max_faces`` cross.
+
+    The exact triangle test finds what the sampled terrain misses: a ridge beside a patch edge, where the bridge
+    cannot rise far enough, or a steep bone wall under the bridge's side. Returns the solid, its sheet vertices and
+    how many of its free faces (all but the patches) still cross something.
+    """
+    nv = len(verts)
+    for k in range(p.repair_passes + 1):
+        lo, hi = solid.bounds
+        near = [m_ for m_ in obstacles.meshes.values() if intersect.box_meets(m_, lo, hi, 1.0)]
+        free = solid.faces[n_patch_faces:]
+        sel = intersect.crossing_face_mask(trimesh.Trimesh(solid.vertices, free, process=False), near)
+        count = int(sel.sum())
+        if count == 0 or k == p.repair_passes or count > p.repair_max_faces:
+            break
+        lift = np.unique(free[sel] % nv)
+        lift = lift[lift >= n_fixed]
+        if not len(lift):
+            break
+        verts = verts.copy()
+        verts[lift] += p.repair_step_mm * scale * n
+        solid = lofts.prism(verts, sheet, n, t)
+    return solid, verts, count
 
 
 def plug(bones: dict[str, trimesh.Trimesh], pa: Patch, pb: Patch):
@@ -354,10 +392,12 @@ class _Placer:
 
     def problems(self, s: Structure) -> tuple[int, str]:
         """Faces of the structure crossing itself, a bone or an earlier structure, and whether it leaves the skin."""
-        free = _free_part(s)
-        lo, hi = s.mesh.bounds
-        near = [m for m in self.obstacles.meshes.values() if intersect.box_meets(m, lo, hi, 1.0)]
-        k = intersect.crossing_faces(free, near)
+        if s.crossings is not None:  # a strap tested against these obstacles as it was built
+            k = s.crossings
+        else:
+            lo, hi = s.mesh.bounds
+            near = [m for m in self.obstacles.meshes.values() if intersect.box_meets(m, lo, hi, 1.0)]
+            k = intersect.crossing_faces(_free_part(s), near)
         if k:
             return k, f"{k} faces cross a bone, another structure or itself"
         ok, depth = _inside_skin(s.mesh, self.skin, 0.0)
@@ -424,15 +464,15 @@ def _ligament(row, placer: _Placer, shape: str = "strap") -> Structure:
         def make():
             pa, pb = placer.patch(a, va, ca, width, xb[vb]), placer.patch(b, vb, cb, width, xa[va])
             if plug_shape:
-                mesh, line, ranges = plug(placer.bones, pa, pb)
+                (mesh, line, ranges), crossings = plug(placer.bones, pa, pb), None
             else:
-                mesh, line, ranges = strap(placer.bones, pa, pb, n, t, placer.obstacles, placer.skin_obstacle,
-                                           p, scale)
+                mesh, line, ranges, crossings = strap(placer.bones, pa, pb, n, t, placer.obstacles,
+                                                      placer.skin_obstacle, p, scale)
             mesh = _orient(mesh)
             if mesh is None:
                 return None
             return Structure(name, "ligament", "plug" if plug_shape else "strap", (a, b), [pa, pb], mesh,
-                             _polyline_length(line), line, ranges)
+                             _polyline_length(line), line, ranges, crossings=crossings)
         return make
 
     return placer.first_clean(name, [attempt(va, vb) for va, vb in pairs])
@@ -468,10 +508,11 @@ def _fascia(row, placer: _Placer, shape: str = "strap") -> Structure:
         def make():
             pa = placer.patch(a, va, ca, float(row.width_mm), xb[vb])
             pb = placer.patch(b, vb, cb, float(row.width_mm), xa[va])
-            mesh, line, ranges = strap(placer.bones, pa, pb, n, t, placer.obstacles, placer.skin_obstacle, p, scale)
+            mesh, line, ranges, crossings = strap(placer.bones, pa, pb, n, t, placer.obstacles, placer.skin_obstacle,
+                                                  p, scale)
             mesh = _orient(mesh)
             return None if mesh is None else Structure(name, "fascia", "strap", (a, b), [pa, pb], mesh,
-                                                       _polyline_length(line), line, ranges)
+                                                       _polyline_length(line), line, ranges, crossings=crossings)
         return make
 
     return placer.first_clean(name, [attempt(int(oa[i]), int(ob[j])) for i, j in pairs[:p.attempts]])

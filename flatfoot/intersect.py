@@ -21,12 +21,30 @@ def intersecting_faces(a: trimesh.Trimesh, b: trimesh.Trimesh | None = None) -> 
 
 def crossing_faces(a: trimesh.Trimesh, others: list[trimesh.Trimesh]) -> int:
     """Number of faces of ``a`` that intersect another face of ``a`` or a face of ``others`` (exact VCG test)."""
+    return int(crossing_face_mask(a, others).sum())
+
+
+def crossing_face_mask(a: trimesh.Trimesh, others: list[trimesh.Trimesh]) -> np.ndarray:
+    """Per face of ``a``: whether it intersects another face of ``a`` or a face of ``others`` (exact VCG test).
+
+    Only the faces of ``others`` whose bounding boxes meet that of ``a`` take part: no other face can meet one of
+    ``a``'s, so the answer is the same as with whole surfaces, at a fraction of the cost.
+    """
     if not len(a.faces):
-        return 0
-    ms = _merged([a] + list(others))
+        return np.zeros(0, dtype=bool)
+    lo, hi = a.bounds
+    near = [m for m in (_faces_in_box(o, lo, hi) for o in others) if len(m.faces)]
+    ms = _merged([a] + near)
     ms.compute_selection_by_self_intersections_per_face()
-    sel = ms.current_mesh().face_selection_array()
-    return int(sel[:len(a.faces)].sum())
+    return np.asarray(ms.current_mesh().face_selection_array()[:len(a.faces)], dtype=bool)
+
+
+def _faces_in_box(mesh: trimesh.Trimesh, lo: np.ndarray, hi: np.ndarray, pad: float = 1e-6) -> trimesh.Trimesh:
+    """The faces of ``mesh`` whose bounding boxes meet the box [lo, hi] (grown by ``pad``), with their vertices."""
+    tri = mesh.triangles
+    keep = np.all(tri.min(axis=1) <= hi + pad, axis=1) & np.all(tri.max(axis=1) >= lo - pad, axis=1)
+    ids, faces = np.unique(mesh.faces[keep], return_inverse=True)
+    return trimesh.Trimesh(mesh.vertices[ids], faces.reshape(-1, 3), process=False)
 
 
 def _merged(meshes: list[trimesh.Trimesh]) -> pymeshlab.MeshSet:

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pandas as pd
 import pytest
 import trimesh
 
-from flatfoot import anatomy, attachments, connective, frame, lofts, routing
+from flatfoot import anatomy, attachments, connective, frame, intersect, lofts, routing
 
 from conftest import in_background
 
@@ -186,6 +188,59 @@ def test_a_dorsal_strap_across_a_joint_is_closed_clean_and_shares_its_end_faces_
     # thickness along n is 2 mm over the patches (top = bottom + 2)
     top = s.mesh.vertices[s.mesh.vertices[:, 2] > 5.0 + 1e-9]
     assert np.isclose(top[:, 2].max(), 5.0 + p.clearance_mm + 2.0, atol=1e-6) or np.isclose(top[:, 2].max(), 7.0)
+
+
+def _bar_strap(**params):
+    """A strap from (-5.5, 0, 5) on block a to (5.5, 0, 5) on block b, over a bar lying across the joint (z 4.8 to
+    5.8), built with terrain samples too sparse to see the bar (50 mm apart)."""
+    bones = {k: trimesh.Trimesh(*v) for k, v in _two_blocks().items()}
+    bar = trimesh.creation.box(extents=[2, 30, 1.0])
+    bar.apply_translation([0, 0, 5.3])
+    axes = frame.FootAxes(np.zeros(3), np.array([0.0, 0, 1]), np.array([1.0, 0, 0]), np.array([0.0, 1, 0]))
+    p = dataclasses.replace(connective.ConnectiveParams(), terrain_sample_mm=50.0, **params)
+    obstacles = attachments.Obstacles({**bones, "bar": bar})
+    placer = connective._Placer(bones, trimesh.creation.box(extents=[80, 50, 50]), axes, obstacles, p, 1.0)
+    n = np.array([0.0, 0, 1])
+    ca, cb = placer.candidates("a", n, 3.2), placer.candidates("b", n, 3.2)
+    xa, xb = bones["a"].vertices, bones["b"].vertices
+    va = ca[np.argmin(np.linalg.norm(xa[ca] - [-5.5, 0, 5], axis=1))]
+    vb = cb[np.argmin(np.linalg.norm(xb[cb] - [5.5, 0, 5], axis=1))]
+    pa, pb = placer.patch("a", va, ca, 4, xb[vb]), placer.patch("b", vb, cb, 4, xa[va])
+    solid, _, ranges, crossings = connective.strap(bones, pa, pb, n, 2.0, obstacles, placer.skin_obstacle, p, 1.0)
+    free = trimesh.Trimesh(solid.vertices, solid.faces[len(pa.faces) + len(pb.faces):], process=False)
+    return solid, free, crossings, bar, bones, (pa, pb), ranges
+
+
+def test_a_strap_is_raised_clear_of_what_its_sampled_terrain_missed():
+    """The exact crossing test finds the bar the sparse terrain samples missed, and the bridge rows over it are
+    raised until no face crosses it; the patches stay on the bones."""
+    _, free, crossings, bar, _, _, _ = _bar_strap(repair_passes=0)
+    assert crossings > 0 and crossings == intersect.crossing_faces(free, [bar])
+    _, _, capped, _, _, _, _ = _bar_strap(repair_max_faces=crossings - 1)  # too many crossing faces: not raised
+    assert capped == crossings
+    solid, free, crossings, bar, bones, patches, ranges = _bar_strap()
+    assert crossings == 0 and intersect.crossing_faces(free, [bar]) == 0
+    assert intersect.intersecting_faces(free, bar) == intersect.intersecting_faces(bar)  # independent count
+    assert solid.is_watertight and solid.volume > 0
+    for (lo, hi), patch in zip(ranges, patches):
+        bone = bones[patch.bone]
+        assert np.array_equal(solid.vertices[lo:hi], bone.vertices[np.unique(bone.faces[patch.faces])])
+    over = free.vertices[(np.abs(free.vertices[:, 0]) < 1.0) & (np.abs(free.vertices[:, 1]) < 1.0)]
+    assert len(over) and over[:, 2].min() > 5.8  # the bridge passes above the bar's top
+
+
+def test_crossing_faces_with_cropped_obstacles_equal_those_with_whole_surfaces():
+    a = trimesh.creation.icosphere(subdivisions=3, radius=5.0)
+    near = trimesh.creation.box(extents=[6, 6, 6])
+    near.apply_translation([4.0, 1.0, 0.5])  # cuts through the sphere
+    far = trimesh.creation.icosphere(subdivisions=2, radius=3.0)
+    far.apply_translation([30.0, 0, 0])
+    ms = intersect._merged([a, near, far])  # the whole surfaces, merged as before cropping
+    ms.compute_selection_by_self_intersections_per_face()
+    whole = ms.current_mesh().face_selection_array()[:len(a.faces)]
+    mask = intersect.crossing_face_mask(a, [near, far])
+    assert whole.sum() > 10 and np.array_equal(mask, whole)
+    assert intersect.crossing_faces(a, [far]) == 0
 
 
 def test_a_round_band_goes_over_a_wall_on_the_joint_and_lands_on_both_bones():
@@ -388,7 +443,9 @@ def test_rules_give_the_same_structures_on_a_moved_and_scaled_copy(phantom_surfa
     for name in same:
         a, b = ct1.structures[name], ct2.structures[name]
         assert b.length_mm / a.length_mm == pytest.approx(0.9, rel=0.05), name
-        assert len(b.mesh.vertices) == len(a.mesh.vertices), name  # rows and bands depend only on the patches
+        assert a.shape == b.shape and a.mesh.euler_number == b.mesh.euler_number == 2, name  # closed, genus 0
+        if a.shape in ("strap", "plug"):  # their rows depend only on the patches (a band's rings on its route)
+            assert len(b.mesh.vertices) == len(a.mesh.vertices), name
 
 
 def test_screened_grid_distances_equal_the_plain_query():
