@@ -42,6 +42,9 @@ class ConnectiveParams:
     clearance_mm: float = 0.6  #: free soft tissue between a structure's free faces and bones or other structures
     skin_clearance_mm: float = 1.0  #: soft tissue kept between a structure and the skin
     row_spacing_mm: float = 3.5  #: spacing of the bridge rows of a strap (about the bone surfaces' edge length)
+    fascia_row_spacing_mm: float = 7.0  #: the same for fascia bands, which run under the bones, not along them
+    #: (below the skin's edge length, about 9 mm on the default foot); 3.5 mm gave the paper profile's mesh 23 % more
+    #: tets than the paper's, outside the volume mesh's ±15 %
     edge_row_mm: float = 2.0  #: the first and last bridge rows lie this far from the patches
     terrain_sample_mm: float = 0.7  #: spacing of the obstacle samples a strap's bridge is raised over
     overhang_mm: float = 5.0  #: obstacle points more than this above a strap's first sheet are overhangs, not ground
@@ -503,13 +506,14 @@ def _fascia(row, placer: _Placer, shape: str = "strap") -> Structure:
     oa = [fixed_a] if fixed_a is not None else oa
     ob = [fixed_b] if fixed_b is not None else ob
     pairs = sorted(((i, j) for i in range(len(oa)) for j in range(len(ob))), key=lambda ij: (ij[0] + ij[1], ij))
+    sheet_p = dataclasses.replace(p, row_spacing_mm=p.fascia_row_spacing_mm)
 
     def attempt(va, vb):
         def make():
             pa = placer.patch(a, va, ca, float(row.width_mm), xb[vb])
             pb = placer.patch(b, vb, cb, float(row.width_mm), xa[va])
             mesh, line, ranges, crossings = strap(placer.bones, pa, pb, n, t, placer.obstacles, placer.skin_obstacle,
-                                                  p, scale)
+                                                  sheet_p, scale)
             mesh = _orient(mesh)
             return None if mesh is None else Structure(name, "fascia", "strap", (a, b), [pa, pb], mesh,
                                                        _polyline_length(line), line, ranges, crossings=crossings)
