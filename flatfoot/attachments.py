@@ -49,6 +49,10 @@ class Obstacles:
         self._rays[name] = trimesh.ray.ray_triangle.RayMeshIntersector(mesh)
         self.version += 1
 
+    def near(self, lo: np.ndarray, hi: np.ndarray, margin: float = 0.0) -> list[trimesh.Trimesh]:
+        """The surfaces whose bounding boxes meet the box [lo, hi] grown by ``margin``."""
+        return [m for m in self.meshes.values() if box_meets(m, lo, hi, margin)]
+
     def first_hit(self, origins: np.ndarray, direction: np.ndarray, max_dist: float,
                   skip: tuple[str, ...] = ()) -> np.ndarray:
         """Distance along ``direction`` from each origin to the first surface within ``max_dist`` (inf if none)."""

@@ -253,7 +253,7 @@ def strap(bones: dict[str, trimesh.Trimesh], pa: Patch, pb: Patch, n: np.ndarray
     if rows:
         lo, hi = verts.min(0) - 2.0, verts.max(0) + 2.0
         step = p.terrain_sample_mm * scale
-        near = [m_ for m_ in obstacles.meshes.values() if intersect.box_meets(m_, lo, hi)]
+        near = obstacles.near(lo, hi)
         terrain = np.vstack([levelset.lattice_samples(m_, step, lo, hi, cache=True)[0] for m_ in near]
                             + [np.zeros((0, 3))])
         movable = np.zeros(len(verts))
@@ -287,7 +287,7 @@ def _repair_crossings(solid, verts, sheet, n, t, n_patch_faces, n_fixed, obstacl
     nv = len(verts)
     for k in range(p.repair_passes + 1):
         lo, hi = solid.bounds
-        near = [m_ for m_ in obstacles.meshes.values() if intersect.box_meets(m_, lo, hi, 1.0)]
+        near = obstacles.near(lo, hi, 1.0)
         free = solid.faces[n_patch_faces:]
         sel = intersect.crossing_face_mask(trimesh.Trimesh(solid.vertices, free, process=False), near)
         count = int(sel.sum())
@@ -399,7 +399,7 @@ class _Placer:
             k = s.crossings
         else:
             lo, hi = s.mesh.bounds
-            near = [m for m in self.obstacles.meshes.values() if intersect.box_meets(m, lo, hi, 1.0)]
+            near = self.obstacles.near(lo, hi, 1.0)
             k = intersect.crossing_faces(_free_part(s), near)
         if k:
             return k, f"{k} faces cross a bone, another structure or itself"
