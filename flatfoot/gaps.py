@@ -314,6 +314,18 @@ def carve_pair(a: trimesh.Trimesh, b: trimesh.Trimesh, gap_mm: float, spacing_mm
     return out[0], out[1]
 
 
+def _carve_if_close(a: trimesh.Trimesh, b: trimesh.Trimesh, g: float | None, min_gap_mm: float, target: float,
+                    spacing_mm: float, margin: float, verbose: bool):
+    """One pair of :func:`carve_gaps`: its gap (``g``, or measured when None), and if it is below ``min_gap_mm`` the
+    pair carved to ``target``; returns (carved pair or None, gap before, gap after if ``verbose``). A module-level
+    function, so that worker processes can run it."""
+    g = proximity.min_gap(a, b, margin=margin) if g is None else g
+    if g >= min_gap_mm:
+        return None, g, None
+    pair = carve_pair(a, b, target, spacing_mm)
+    return pair, g, proximity.min_gap(*pair, margin=margin) if verbose else None
+
+
 def carve_gaps(meshes: dict[str, trimesh.Trimesh], min_gap_mm: float = 1.0, spacing_mm: float = 0.25,
                margin_mm: float = 0.2, verbose: bool = False, axes=None,
                workers: int = 1) -> tuple[dict[str, trimesh.Trimesh], GapReport]:
@@ -326,7 +338,9 @@ def carve_gaps(meshes: dict[str, trimesh.Trimesh], min_gap_mm: float = 1.0, spac
 
     ``workers`` > 1: pairs with no bone in common are carved at the same time in that many processes. Each bone
     still goes through its pairs in the same order, from the same surfaces, so the result is the one-process
-    result exactly."""
+    result exactly. The gaps that need measuring again (a pair with a bone carved before) are measured there too, and
+    the final gaps of the report are measured in parallel: on the default foot these distance queries took about
+    25 s in the main process while the workers waited for it."""
     def in_frame(m, to):  # ``to``: axes.local or axes.to_world; without axes nothing moves
         return m if axes is None else trimesh.Trimesh(to(m.vertices), m.faces, process=False)
 
@@ -336,8 +350,12 @@ def carve_gaps(meshes: dict[str, trimesh.Trimesh], min_gap_mm: float = 1.0, spac
     carved: set[str] = set()
     pending = sorted(before_pairs.items(), key=lambda kv: kv[1])
 
+    margin = target + 2.0
+
     def ready():
-        """The next pairs whose bones no running or earlier pending pair holds, after dropping open ones."""
+        """The next pairs whose bones no running or earlier pending pair holds, after dropping open ones (a pair
+        neither of whose bones has been carved yet still has its gap of before; the others are measured where they
+        are carved, ``g`` None)."""
         taken = set(busy)
         for item in list(pending):
             (a, b), g_before = item
@@ -345,25 +363,35 @@ def carve_gaps(meshes: dict[str, trimesh.Trimesh], min_gap_mm: float = 1.0, spac
                 taken |= {a, b}
                 continue
             pending.remove(item)
-            # a pair neither of whose bones has been carved yet still has its gap of before
-            g_now = proximity.min_gap(current[a], current[b], margin=target + 2.0) if {a, b} & carved else g_before
-            if g_now < min_gap_mm:
+            g = None if {a, b} & carved else g_before
+            if g is None or g < min_gap_mm:
                 taken |= {a, b}
-                yield a, b, g_now
+                yield a, b, g
 
-    def finish(a, b, g_now, result):
+    def finish(a, b, outcome):
+        result, g_now, g_new = outcome
+        if result is None:  # it was open already
+            return
         current[a], current[b] = result
         carved.update((a, b))
         if verbose:
-            g_new = proximity.min_gap(current[a], current[b], margin=target + 2.0)
             print(f"  carved {a} | {b}: {g_now:.2f} → {g_new:.2f} mm", flush=True)
+
+    def task(a, b, g):
+        return current[a], current[b], g, min_gap_mm, target, spacing_mm, margin, verbose
+
+    # carving only removes bone, so gaps only grow: pairs that were not close stay so, and only pairs with a carved
+    # bone need measuring again
+    def remeasured():
+        return [(a, b) for (a, b) in before_pairs if {a, b} & carved]
 
     busy: set[str] = set()
     if workers <= 1 or len(pending) < 2:
         while pending:
-            for a, b, g_now in ready():
-                finish(a, b, g_now, carve_pair(current[a], current[b], target, spacing_mm))
+            for a, b, g in ready():
+                finish(a, b, _carve_if_close(*task(a, b, g)))
                 break
+        gaps_after = [proximity.min_gap(current[a], current[b], margin) for a, b in remeasured()]
     else:
         import multiprocessing as mp  # noqa: PLC0415
         from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait  # noqa: PLC0415
@@ -371,8 +399,8 @@ def carve_gaps(meshes: dict[str, trimesh.Trimesh], min_gap_mm: float = 1.0, spac
         running = {}
         with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as pool:
             while pending or running:
-                for a, b, g_now in ready():
-                    running[pool.submit(carve_pair, current[a], current[b], target, spacing_mm)] = (a, b, g_now)
+                for a, b, g in ready():
+                    running[pool.submit(_carve_if_close, *task(a, b, g))] = (a, b)
                     busy |= {a, b}
                     if len(running) >= workers:
                         break
@@ -380,13 +408,13 @@ def carve_gaps(meshes: dict[str, trimesh.Trimesh], min_gap_mm: float = 1.0, spac
                     continue
                 done, _ = wait(running, return_when=FIRST_COMPLETED)
                 for fut in done:
-                    a, b, g_now = running.pop(fut)
+                    a, b = running.pop(fut)
                     busy -= {a, b}
-                    finish(a, b, g_now, fut.result())
-    # carving only removes bone, so gaps only grow: pairs that were not close stay so, and only pairs with a carved
-    # bone need measuring again
-    after = min((proximity.min_gap(current[a], current[b], target + 2.0) if {a, b} & carved else g
-                 for (a, b), g in before_pairs.items()), default=np.inf)
+                    finish(a, b, fut.result())
+            pairs = remeasured()
+            gaps_after = list(pool.map(proximity.min_gap, [current[a] for a, _ in pairs],
+                                       [current[b] for _, b in pairs], [margin] * len(pairs)))
+    after = min(gaps_after + [g for (a, b), g in before_pairs.items() if not {a, b} & carved], default=np.inf)
     # back in the scan's frame; a surface that was not carved is returned as it came
     to_world = axes.to_world if axes is not None else None
     current = {n: in_frame(m, to_world) if n in carved else meshes[n].copy() for n, m in current.items()}

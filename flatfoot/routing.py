@@ -93,46 +93,67 @@ def _samples(meshes, lo, hi, step):
         cKDTree(np.vstack(vx)), np.vstack(vn)
 
 
-def _near_query(tree, P, cap, dims):
+def _near_query(tree, P, cap, dims, mask=None):
     """``tree.query(P, distance_upper_bound=cap)`` for grid points P (C order, shape ``dims``), exactly, with the
     far ones screened out first: every second point along each axis is queried with the bound cap + h√3 (h: the
     spacing), and a point whose screening point (the one at its even-rounded index, at most h√3 away) found
-    nothing within that bound has nothing within cap (triangle inequality), so it is not queried again."""
+    nothing within that bound has nothing within cap (triangle inequality), so it is not queried again.
+    ``mask`` (optional, bool per point): only those points are queried; the others are returned as found nothing."""
     n = len(P)
     d, i = np.full(n, np.inf), np.full(n, len(tree.data), dtype=np.int64)
     idx = np.arange(n).reshape(dims)
     if min(dims) < 3:
-        return tree.query(P, distance_upper_bound=cap, workers=-1)
+        if mask is None:
+            return tree.query(P, distance_upper_bound=cap, workers=-1)
+        d[mask], i[mask] = tree.query(P[mask], distance_upper_bound=cap, workers=-1)
+        return d, i
     h = float(np.linalg.norm(P[idx[1, 0, 0]] - P[idx[0, 0, 0]]))
     screen = idx[::2, ::2, ::2]
-    ds, _ = tree.query(P[screen.ravel()], distance_upper_bound=cap + h * np.sqrt(3.0), workers=-1)
-    hit = np.isfinite(ds).reshape(screen.shape)
     ijk = np.indices(dims).reshape(3, -1)
-    maybe = np.flatnonzero(hit[ijk[0] // 2, ijk[1] // 2, ijk[2] // 2])
+    if mask is None:
+        ds, _ = tree.query(P[screen.ravel()], distance_upper_bound=cap + h * np.sqrt(3.0), workers=-1)
+        hit = np.isfinite(ds).reshape(screen.shape)
+    else:  # only the screening points of some masked point
+        wanted = np.zeros(screen.shape, dtype=bool)
+        m = np.flatnonzero(mask)
+        wanted[ijk[0, m] // 2, ijk[1, m] // 2, ijk[2, m] // 2] = True
+        hit = np.zeros(screen.shape, dtype=bool)
+        ds, _ = tree.query(P[screen[wanted]], distance_upper_bound=cap + h * np.sqrt(3.0), workers=-1)
+        hit[wanted] = np.isfinite(ds)
+    maybe = hit[ijk[0] // 2, ijk[1] // 2, ijk[2] // 2]
+    maybe = np.flatnonzero(maybe if mask is None else maybe & mask)
     if len(maybe):
         d[maybe], i[maybe] = tree.query(P[maybe], distance_upper_bound=cap, workers=-1)
     return d, i
 
 
-def _signed(samples, P, cap, dims=None):
+def _signed(samples, P, cap, dims=None, mask=None):
     """Distance to the nearest surface (≥ cap where it is farther) and whether P lies outside it (``dims``: P is
-    a grid of that shape, which lets far points be screened out cheaply, with the same result)."""
+    a grid of that shape, which lets far points be screened out cheaply, with the same result). ``mask``
+    (optional, bool per point; with ``dims``): the points wanted; each gets exactly the values it gets without a
+    mask, and the rest distance ``cap`` and outside True, whatever they are."""
     if samples is None:
         return np.full(len(P), np.inf), np.ones(len(P), dtype=bool)
     fine, fine_n, coarse, coarse_n = samples
+    screened = dims is not None and min(dims) >= 3
+    if mask is not None and screened:  # with their screening points, whose sides far points may take
+        mask = mask.copy()
+        mask[_screen_index(dims)[mask]] = True
+    elif mask is not None:
+        mask = None if dims is None else mask
     if fine is None:
         d, i = np.full(len(P), np.inf), np.zeros(len(P), dtype=int)
     elif dims is not None:
-        d, i = _near_query(fine, P, cap, dims)
+        d, i = _near_query(fine, P, cap, dims, mask)
     else:
         d, i = fine.query(P, distance_upper_bound=cap, workers=-1)
     near = np.isfinite(d)
-    outside = np.empty(len(P), dtype=bool)
+    outside = np.ones(len(P), dtype=bool)
     ii = i[near]
     if near.any():
         outside[near] = np.einsum("ij,ij->i", P[near] - fine.data[ii], fine_n[ii]) > 0
-    far = ~near
-    if dims is not None and min(dims) >= 3 and cap > (np.sqrt(3.0) + 1.0) * _spacing(P, dims):
+    far = ~near if mask is None else ~near & mask
+    if screened and cap > (np.sqrt(3.0) + 1.0) * _spacing(P, dims):
         # A far point and its screening point (at its even-rounded index, at most h√3 away) lie on one side: no
         # surface sample comes within cap of the far one, so (samples every h/2) no surface crosses the segment
         # between them. So the side is looked up for the far screening points only; the other far points take theirs.
@@ -257,17 +278,21 @@ def _free_grid(anchors: np.ndarray, radius: float, obstacles, skin, params: Rout
     cache = obstacles.grid_cache
     grid = hashlib.sha1(np.ascontiguousarray(P).tobytes()).hexdigest()
 
-    def signed(key, surfaces, cap):
+    def signed(key, surfaces, cap, mask=None):
         key = (key, grid, float(cap))
         if key not in cache:
             while len(cache) >= 8:
                 cache.pop(next(iter(cache)))
-            cache[key] = _signed(_samples(surfaces, lo, hi, h / 2), P, cap, tuple(dims))
+            cache[key] = _signed(_samples(surfaces, lo, hi, h / 2), P, cap, tuple(dims), mask)
         return cache[key]
 
-    d_obs, out_obs = signed(("obstacles", obstacles.version), obstacles.meshes.values(), keep_out + 2 * h)
     d_skin, out_skin = signed(("skin", id(skin)), [skin], keep_in + 2 * h)
-    free = out_obs & (d_obs >= keep_out) & ~out_skin & (d_skin >= keep_in)
+    in_skin = ~out_skin & (d_skin >= keep_in)
+    # the obstacles are measured only where the skin leaves room (on the default foot's tendon grids, about half of
+    # the points): the free points are the same, and the distances kept are those of that skin and margin
+    d_obs, out_obs = signed(("obstacles", obstacles.version, id(skin), float(keep_in)), obstacles.meshes.values(),
+                            keep_out + 2 * h, in_skin)
+    free = out_obs & (d_obs >= keep_out) & in_skin
     if allowed is not None:
         free &= allowed(P)
     return P, free.reshape(dims), h, keep_out

@@ -451,7 +451,8 @@ def test_rules_give_the_same_structures_on_a_moved_and_scaled_copy(phantom_surfa
 def test_screened_grid_distances_equal_the_plain_query():
     """routing._signed on a grid screens far points out on a half-resolution grid first, and far points take the
     side of their screening point; the distances and sides must be exactly those of querying every point, for
-    disjoint surfaces (as bones and structures are) convex or not, and the sides those of a ray test."""
+    disjoint surfaces (as bones and structures are) convex or not, and the sides those of a ray test; with a mask,
+    exactly those on the masked points."""
     from flatfoot import levelset, routing
 
     rng = np.random.default_rng(3)
@@ -469,6 +470,10 @@ def test_screened_grid_distances_equal_the_plain_query():
             d1, o1 = routing._signed(samples, P, cap, dims)
             assert np.array_equal(d0, d1) and np.array_equal(o0, o1)
             assert 0.1 < (d0 < cap).mean() < 0.7  # both near and far points are in the test
+            # only some points wanted (as routing asks for the obstacles only inside the skin): the same values there
+            for mask in (rng.random(len(P)) < 0.3, np.linalg.norm(P - P.mean(0), axis=1) < 6.0):
+                d2, o2 = routing._signed(samples, P, cap, dims, mask)
+                assert np.array_equal(d2[mask], d0[mask]) and np.array_equal(o2[mask], o0[mask])
             assert (o1 != outside).mean() < 0.002
 
 
