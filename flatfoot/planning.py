@@ -269,8 +269,8 @@ def sweep(patient_folder, chosen: list[Variant], settings: Settings, folder, reu
     at a time in separate processes; one row per variant, in the order given. A variant whose pipeline stops
     is a row with the reason in ``error`` (and NaN figures), not the end of the sweep."""
     folder = Path(folder)
-    if workers > 1 and len(chosen) > 1:  # the variants already share the cores: each carves its joints in one process
-        settings = replace(settings, surface=replace(settings.surface, carve_workers=1))
+    if workers > 1 and len(chosen) > 1:  # the variants already share the cores: each carves and simplifies in one
+        settings = replace(settings, surface=replace(settings.surface, carve_workers=1, simplify_workers=1))
     jobs = [(patient_folder, v, settings, folder / v.name, reuse if v.operation == "none" else None)
             for v in chosen]
     t0 = time.perf_counter()

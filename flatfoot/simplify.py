@@ -93,9 +93,27 @@ def node_budget(meshes: dict[str, trimesh.Trimesh], total_vertices: int, min_ver
     return {n: min_vertices if n in floor else int(round(share[n])) for n in area}
 
 
+def _simplified(name: str, mesh: trimesh.Trimesh, target: int, fix=None) -> tuple[trimesh.Trimesh, bool]:
+    """:func:`decimate` to ``target`` nodes; a closed surface keeps its volume (:func:`restore_volume`); then ``fix``
+    (see :func:`decimate_within`). Returns the surface and whether it is usable."""
+    out = decimate(mesh, target)
+    if mesh.is_watertight and len(out.vertices) < len(mesh.vertices):
+        out = restore_volume(out, mesh.volume)
+    if fix is not None:
+        fixed = fix(name, out)
+        return (out, False) if fixed is None else (fixed, True)
+    return out, True
+
+
+def _first_pass(name: str, mesh: trimesh.Trimesh, target: int, fix=None) -> tuple[trimesh.Trimesh, bool, float]:
+    """:func:`_simplified` and its Hausdorff distance from ``mesh`` (one surface, for a worker process)."""
+    out, usable = _simplified(name, mesh, target, fix)
+    return out, usable, hausdorff_mm(mesh, out)
+
+
 def decimate_within(meshes: dict[str, trimesh.Trimesh], budget: dict[str, int], max_hausdorff_mm: float,
                     donor: str | None = None, grow: float = 1.3, max_rounds: int = 4,
-                    fix=None) -> tuple[dict[str, trimesh.Trimesh], dict[str, int], dict[str, float]]:
+                    fix=None, workers: int = 1) -> tuple[dict[str, trimesh.Trimesh], dict[str, int], dict[str, float]]:
     """:func:`decimate` every surface to its budget, then give more nodes to the surfaces that need them.
 
     ``fix(name, mesh)`` returns the simplified surface made usable (e.g. with self-intersections cut out
@@ -105,23 +123,32 @@ def decimate_within(meshes: dict[str, trimesh.Trimesh], budget: dict[str, int], 
     itself stays within ``max_hausdorff_mm``. Up to ``max_rounds`` rounds. Closed surfaces keep their
     volume (:func:`restore_volume`). Returns the surfaces, the per-surface budgets and the Hausdorff
     distances (mm).
+
+    ``workers`` > 1: the first pass (every surface to its budget, and its distance) runs in that many processes;
+    each surface is simplified on its own, so the result is the one-process result (``fix`` must then be a
+    module-level function).
     """
     budget = dict(budget)
 
-    def simplified(name, target):  # closed surfaces keep their volume (see restore_volume)
-        mesh = meshes[name]
-        out = decimate(mesh, target)
-        if mesh.is_watertight and len(out.vertices) < len(mesh.vertices):
-            out = restore_volume(out, mesh.volume)
-        if fix is not None:
-            fixed = fix(name, out)
-            return (out, False) if fixed is None else (fixed, True)
-        return out, True
+    def simplified(name, target):
+        return _simplified(name, meshes[name], target, fix)
 
-    out, usable = {}, {}
-    for n in meshes:
-        out[n], usable[n] = simplified(n, budget[n])
-    dist = {n: hausdorff_mm(meshes[n], out[n]) for n in meshes}
+    names = list(meshes)
+    args = ([n for n in names], [meshes[n] for n in names], [budget[n] for n in names], [fix] * len(names))
+    if workers > 1 and len(names) > 1:
+        import multiprocessing as mp  # noqa: PLC0415
+        from concurrent.futures import ProcessPoolExecutor  # noqa: PLC0415
+
+        # largest first, so that the last surface to finish is a small one
+        order = sorted(range(len(names)), key=lambda i: -len(meshes[names[i]].faces))
+        with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as pool:
+            done = dict(zip(order, pool.map(_first_pass, *([a[i] for i in order] for a in args))))
+        first = [done[i] for i in range(len(names))]
+    else:
+        first = list(map(_first_pass, *args))
+    out = {n: r[0] for n, r in zip(names, first)}
+    usable = {n: r[1] for n, r in zip(names, first)}
+    dist = {n: r[2] for n, r in zip(names, first)}
     for _ in range(max_rounds):
         can_grow = [n for n in meshes if n != donor and len(out[n].vertices) < len(meshes[n].vertices)]
         must = [n for n in can_grow if not usable[n]]

@@ -37,6 +37,7 @@ class SurfaceParams:
     carve_margin_mm: float = 0.05  #: carve this much wider than the gap (the vertex step closes the rest)
     carve_spacing_mm: float = 0.25  #: grid of the signed distances the joint gaps are carved on (profile parameter)
     carve_workers: int = 2  #: processes carving joints with no bone in common at once (same result as one)
+    simplify_workers: int = 2  #: processes simplifying the surfaces at once (same result as one)
     max_outside_fraction: float = 0.5  #: a bone with more of its surface outside the skin is refused
     volume_clear_margin_mm: float = 0.5  #: volume restored after gap repair only this far beyond the gap
 
@@ -145,9 +146,8 @@ def prepare_surfaces(patient: Patient, params: SurfaceParams | None = None, verb
          t0, verbose)
     all_surf = dict(gapped, skin=cleared)
     budget = simplify.node_budget(all_surf, params.surface_node_budget, weights={"skin": params.skin_node_weight})
-    simple, budget, hausdorff = simplify.decimate_within(
-        all_surf, budget, params.max_hausdorff_mm, donor="skin",
-        fix=_untangled)
+    simple, budget, hausdorff = simplify.decimate_within(all_surf, budget, params.max_hausdorff_mm, donor="skin",
+                                                         fix=_untangled, workers=params.simplify_workers)
     _log(f"simplified to {sum(len(m.vertices) for m in simple.values())} nodes", t0, verbose)
     bones_s = {n: m for n, m in simple.items() if n != "skin"}
     bones_s, gap_rep2 = gaps.resolve_gaps(bones_s, params.min_gap_mm)

@@ -210,6 +210,28 @@ def test_carving_pairs_in_two_processes_gives_the_one_process_surfaces_exactly()
     assert all(rep_one.moved_vertices[n] > 0 for n in spheres)  # every sphere was carved
 
 
+def test_simplifying_in_two_processes_gives_the_one_process_surfaces_exactly():
+    """decimate_within's first pass in worker processes: the same surfaces, budgets and Hausdorff distances bit for
+    bit, on closed surfaces of different sizes (one of them given back nodes from the donor in a later round)."""
+    from flatfoot import simplify, surfaces
+
+    rng = np.random.default_rng(5)
+    meshes = {f"ball_{k}": trimesh.creation.icosphere(subdivisions=4, radius=r).apply_translation((25.0 * k, 0, 0))
+              for k, r in enumerate((4.0, 6.0, 9.0))}
+    bumpy = trimesh.creation.icosphere(subdivisions=4, radius=7.0)
+    bumpy.vertices *= 1 + 0.15 * rng.random((len(bumpy.vertices), 1))
+    meshes["bumpy"] = trimesh.Trimesh(bumpy.vertices + (0, 30.0, 0), bumpy.faces)
+    meshes["skin"] = trimesh.creation.icosphere(subdivisions=5, radius=60.0)
+    budget = simplify.node_budget(meshes, 900, weights={"skin": 0.2})
+    runs = [simplify.decimate_within(meshes, budget, 0.6, donor="skin", fix=surfaces._untangled, workers=w)
+            for w in (1, 2)]
+    (one, b1, d1), (two, b2, d2) = runs
+    assert b1 == b2 and d1 == d2
+    assert b1 != budget  # a later round changed some budget, so the test covers the rounds after the first pass
+    for n in meshes:
+        assert np.array_equal(one[n].vertices, two[n].vertices) and np.array_equal(one[n].faces, two[n].faces), n
+
+
 def test_cap_tiling_check_sees_an_overlap(phantom):
     from flatfoot import frame, shank
 
