@@ -385,6 +385,59 @@ def split_pockets(mesh: VolumeMesh, neighbours=None) -> int:
     return len(pockets)
 
 
+def flip_flat_tets(mesh: VolumeMesh, neighbours=None) -> int:
+    """Remove flat tets (:func:`assembly.degenerate`; the FE assembly refuses them) by a 2-2 flip.
+
+    TetGen leaves one now and then where two input faces of one surface lie in one plane: it meshes the two sides of
+    their quad ABCD with different diagonals and glues them with the flat tet ABCD (one tet of 72,396 in a surgical
+    variant of the default foot, on a ligament strap's side wall, whatever ``q`` or ``T``). When the two tets on one
+    side of the flat tet (across its faces with diagonal AC) share their apex p and their region, the three tets
+    fill the pyramid ABCD–p; it is split again along the other diagonal, BD, into ABD–p and BCD–p, which meet the
+    tets on the other side face to face. The pyramid, its region and every node stay where they are; only that
+    quad's diagonal on the region interface changes. Returns the number of flat tets removed (``mesh`` is changed
+    in place); :class:`VolumeMeshError` if a flat tet is left, naming its regions. Call it after the regions are
+    healed: the two new interface faces are not input faces."""
+    flat = np.flatnonzero(degenerate(mesh.nodes_mm, mesh.tets))
+    if not len(flat):
+        return 0
+    a, b, shared, _ = neighbours or face_neighbours(mesh.tets)
+    tets, region, drop, new, new_region, left = mesh.tets, mesh.region, [], [], [], []
+    for f in flat:  # a handful at most: a loop over them, not over the mesh
+        across = {tuple(sh): int(o) for x, o, sh in ((a, b, shared), (b, a, shared)) for o, sh in zip(o[x == f],
+                                                                                              sh[x == f])}
+        done = False
+        for i, j, k, l in ((0, 2, 1, 3), (1, 3, 0, 2), (0, 1, 2, 3), (2, 3, 0, 1), (0, 3, 1, 2), (1, 2, 0, 3)):
+            v = tets[f]
+            n1, n2 = across.get(tuple(sorted((v[i], v[j], v[k])))), across.get(tuple(sorted((v[i], v[j], v[l]))))
+            if n1 is None or n2 is None or region[n1] != region[n2] or n1 in drop or n2 in drop:
+                continue
+            p1, p2 = np.setdiff1d(tets[n1], v), np.setdiff1d(tets[n2], v)
+            if len(p1) != 1 or p1[0] != p2[0]:
+                continue
+            cand = np.array([[v[k], v[l], v[i], p1[0]], [v[k], v[l], v[j], p1[0]]])
+            flip = tet_volumes(mesh.nodes_mm, cand) < 0
+            cand[flip] = cand[flip][:, [0, 2, 1, 3]]
+            pyramid = tet_volumes(mesh.nodes_mm, tets[[n1, n2]]).sum()
+            # the new tets must fill the same pyramid (a quad that is not convex would make them overlap)
+            if degenerate(mesh.nodes_mm, cand).any() or not np.isclose(tet_volumes(mesh.nodes_mm, cand).sum(),
+                                                                      pyramid, rtol=1e-9, atol=0.0):
+                continue
+            drop += [int(f), n1, n2]
+            new.append(cand)
+            new_region += [region[n1]] * 2
+            done = True
+            break
+        if not done:
+            left.append(int(f))
+    if left:
+        near = sorted({mesh.regions[region[t]] for t in left})
+        raise VolumeMeshError(f"TetGen left {len(left)} flat tet(s) that no 2-2 flip removes, in: {', '.join(near)}")
+    keep = np.setdiff1d(np.arange(len(tets)), drop)
+    mesh.tets = np.vstack([tets[keep]] + new)
+    mesh.region = np.r_[region[keep], np.asarray(new_region, dtype=region.dtype)]
+    return len(flat)
+
+
 @dataclass(frozen=True)
 class NodeSetParams:
     """Which nodes are fixed, contact candidates or tendon loading nodes (mm at the reference foot length)."""
@@ -507,6 +560,9 @@ def refine(plc: PLC, tendons: dict[str, dict], cut_point: np.ndarray, cut_normal
     nb = face_neighbours(mesh.tets)  # the tets stay as they are below, so their face pairs are found once
     info["n_healed_tets"] = heal_regions(mesh, plc, nb)
     info["n_soft_tissue_pockets"] = split_pockets(mesh, nb)
+    info["n_flat_tets_flipped"] = flip_flat_tets(mesh, nb)
+    if info["n_flat_tets_flipped"]:
+        nb = face_neighbours(mesh.tets)
     node_sets(mesh, plc, cut_point, cut_normal, up, {n: t["end_vertices"] for n, t in tendons.items()},
               node_params, scale, nb)
     info.update(tetgen_time_s=info["meshing_time_s"], meshing_time_s=time.perf_counter() - t0)

@@ -7,6 +7,7 @@ import pytest
 import trimesh
 
 from flatfoot import volume
+from flatfoot.assembly import degenerate
 
 
 def _regular_tet() -> tuple[np.ndarray, np.ndarray]:
@@ -68,6 +69,34 @@ def test_a_bone_with_a_ligament_in_soft_tissue_meshes_into_three_conforming_regi
     assert np.allclose(np.sort(shared, axis=0), np.sort(patch.vertices, axis=0))
     assert mesh.material_of_tet()[mesh.region == 2][0] == "ligament"
     assert np.allclose(mesh.nodes_m, mesh.nodes_mm * 1e-3)
+
+
+def test_a_flat_tet_between_two_diagonals_of_a_quad_is_flipped_away():
+    """TetGen's flat tet: a planar quad ABCD meshed with diagonal AC on one side (two tets to apex p) and BD on the
+    other (two tets to apex q), glued by the flat tet ABCD. The 2-2 flip leaves four positive tets that meet face to
+    face, with each region's volume and every node unchanged; a flat tet no flip removes is refused by name."""
+    X = np.array([[0, 0, 0], [2, 0, 0], [2, 2, 0], [0, 2, 0], [0.8, 1.1, 1.5], [1.2, 0.9, -1.3]], float)
+    A, B, C, D, P, Q = range(6)
+    tets = np.array([[A, B, C, P], [A, C, D, P], [A, B, C, D], [A, B, D, Q], [B, C, D, Q]])
+    vol = volume.tet_volumes(X, tets)
+    tets[vol < 0] = tets[vol < 0][:, [0, 2, 1, 3]]
+    mesh = volume.VolumeMesh(X, tets, np.array([1, 1, 0, 0, 0]), ["soft_tissue", "lig"], ["soft_tissue", "ligament"])
+    before = np.bincount(mesh.region, weights=np.abs(volume.tet_volumes(X, tets)), minlength=2)
+    assert degenerate(X, tets).sum() == 1
+    assert volume.flip_flat_tets(mesh) == 1
+    vol = volume.tet_volumes(mesh.nodes_mm, mesh.tets)
+    assert len(mesh.tets) == 4 and vol.min() > 0 and not degenerate(mesh.nodes_mm, mesh.tets).any()
+    assert np.allclose(np.bincount(mesh.region, weights=vol, minlength=2), before, rtol=1e-12)
+    a, b, shared, boundary = volume.face_neighbours(mesh.tets)
+    assert len(a) == 4 and len(boundary) == 8  # the double pyramid: 4 inner faces, 8 outer ones
+    lig = mesh.tets[mesh.region == 1]
+    assert all({B, D} <= set(t) and P in t for t in lig)  # the lig side now uses the other diagonal, BD
+    # one tet on each side of the flat one: no 2-2 flip exists
+    lone = volume.VolumeMesh(X, np.array([[A, B, C, P], [A, B, C, D]]), np.array([1, 0]), ["soft_tissue", "lig"],
+                             ["soft_tissue", "ligament"])
+    lone.tets[volume.tet_volumes(X, lone.tets) < 0] = lone.tets[volume.tet_volumes(X, lone.tets) < 0][:, [0, 2, 1, 3]]
+    with pytest.raises(volume.VolumeMeshError, match="1 flat tet.*soft_tissue"):
+        volume.flip_flat_tets(lone)
 
 
 def test_intersecting_surfaces_are_refused_and_diagnosed_in_a_subprocess(tmp_path, monkeypatch):
