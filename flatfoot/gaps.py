@@ -339,8 +339,8 @@ def carve_gaps(meshes: dict[str, trimesh.Trimesh], min_gap_mm: float = 1.0, spac
     ``workers`` > 1: pairs with no bone in common are carved at the same time in that many processes. Each bone
     still goes through its pairs in the same order, from the same surfaces, so the result is the one-process
     result exactly. The gaps that need measuring again (a pair with a bone carved before) are measured there too, and
-    the final gaps of the report are measured in parallel: on the default foot these distance queries took about
-    25 s in the main process while the workers waited for it."""
+    the final gaps of the report in parallel (on the default foot about 25 s of distance queries, which had run in
+    the main process beside the workers)."""
     def in_frame(m, to):  # ``to``: axes.local or axes.to_world; without axes nothing moves
         return m if axes is None else trimesh.Trimesh(to(m.vertices), m.faces, process=False)
 

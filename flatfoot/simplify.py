@@ -134,7 +134,7 @@ def decimate_within(meshes: dict[str, trimesh.Trimesh], budget: dict[str, int], 
         return _simplified(name, meshes[name], target, fix)
 
     names = list(meshes)
-    args = ([n for n in names], [meshes[n] for n in names], [budget[n] for n in names], [fix] * len(names))
+    args = (names, [meshes[n] for n in names], [budget[n] for n in names], [fix] * len(names))
     if workers > 1 and len(names) > 1:
         import multiprocessing as mp  # noqa: PLC0415
         from concurrent.futures import ProcessPoolExecutor  # noqa: PLC0415
