@@ -136,9 +136,10 @@ def _signed(samples, P, cap, dims=None, mask=None):
         return np.full(len(P), np.inf), np.ones(len(P), dtype=bool)
     fine, fine_n, coarse, coarse_n = samples
     screened = dims is not None and min(dims) >= 3
+    sub = _screen_index(dims) if screened else None
     if mask is not None and screened:  # with their screening points, whose sides far points may take
         mask = mask.copy()
-        mask[_screen_index(dims)[mask]] = True
+        mask[sub[mask]] = True
     elif mask is not None:
         mask = None if dims is None else mask
     if fine is None:
@@ -157,7 +158,6 @@ def _signed(samples, P, cap, dims=None, mask=None):
         # A far point and its screening point (at its even-rounded index, at most h√3 away) lie on one side: no
         # surface sample comes within cap of the far one, so (samples every h/2) no surface crosses the segment
         # between them. So the side is looked up for the far screening points only; the other far points take theirs.
-        sub = _screen_index(dims)
         lead = far & far[sub]
         own = lead & (sub == np.arange(len(P)))
         outside[own] = _coarse_side(coarse, coarse_n, P[own])
