@@ -113,7 +113,8 @@ def _first_pass(name: str, mesh: trimesh.Trimesh, target: int, fix=None) -> tupl
 
 def decimate_within(meshes: dict[str, trimesh.Trimesh], budget: dict[str, int], max_hausdorff_mm: float,
                     donor: str | None = None, grow: float = 1.3, max_rounds: int = 4,
-                    fix=None, workers: int = 1) -> tuple[dict[str, trimesh.Trimesh], dict[str, int], dict[str, float]]:
+                    fix=None, workers: int = 1, min_parallel_faces: int = 100_000
+                    ) -> tuple[dict[str, trimesh.Trimesh], dict[str, int], dict[str, float]]:
     """:func:`decimate` every surface to its budget, then give more nodes to the surfaces that need them.
 
     ``fix(name, mesh)`` returns the simplified surface made usable (e.g. with self-intersections cut out
@@ -126,7 +127,9 @@ def decimate_within(meshes: dict[str, trimesh.Trimesh], budget: dict[str, int], 
 
     ``workers`` > 1: the first pass (every surface to its budget, and its distance) runs in that many processes;
     each surface is simplified on its own, so the result is the one-process result (``fix`` must then be a
-    module-level function).
+    module-level function). Only for at least ``min_parallel_faces`` faces in all: starting the processes takes
+    2–3 s, which the phantom's 43k faces (1.4 s in one process) do not repay; the default foot's 200k faces on the
+    ci profile went from 10 s to 8 s, and on the paper profile from 23 s to 12 s.
     """
     budget = dict(budget)
 
@@ -135,7 +138,7 @@ def decimate_within(meshes: dict[str, trimesh.Trimesh], budget: dict[str, int], 
 
     names = list(meshes)
     args = (names, [meshes[n] for n in names], [budget[n] for n in names], [fix] * len(names))
-    if workers > 1 and len(names) > 1:
+    if workers > 1 and len(names) > 1 and sum(len(m.faces) for m in meshes.values()) >= min_parallel_faces:
         import multiprocessing as mp  # noqa: PLC0415
         from concurrent.futures import ProcessPoolExecutor  # noqa: PLC0415
 

@@ -223,8 +223,8 @@ def test_simplifying_in_two_processes_gives_the_one_process_surfaces_exactly():
     meshes["bumpy"] = trimesh.Trimesh(bumpy.vertices + (0, 30.0, 0), bumpy.faces)
     meshes["skin"] = trimesh.creation.icosphere(subdivisions=5, radius=60.0)
     budget = simplify.node_budget(meshes, 900, weights={"skin": 0.2})
-    runs = [simplify.decimate_within(meshes, budget, 0.6, donor="skin", fix=surfaces._untangled, workers=w)
-            for w in (1, 2)]
+    runs = [simplify.decimate_within(meshes, budget, 0.6, donor="skin", fix=surfaces._untangled, workers=w,
+                                     min_parallel_faces=0) for w in (1, 2)]
     (one, b1, d1), (two, b2, d2) = runs
     assert b1 == b2 and d1 == d2
     assert b1 != budget  # a later round changed some budget, so the test covers the rounds after the first pass
