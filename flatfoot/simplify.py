@@ -147,11 +147,15 @@ def decimate_within(meshes: dict[str, trimesh.Trimesh], budget: dict[str, int], 
         with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as pool:
             done = dict(zip(order, pool.map(_first_pass, *([a[i] for i in order] for a in args))))
         first = [done[i] for i in range(len(names))]
-    else:
-        first = list(map(_first_pass, *args))
-    out = {n: r[0] for n, r in zip(names, first)}
-    usable = {n: r[1] for n, r in zip(names, first)}
-    dist = {n: r[2] for n, r in zip(names, first)}
+        out = {n: r[0] for n, r in zip(names, first)}
+        usable = {n: r[1] for n, r in zip(names, first)}
+        dist = {n: r[2] for n, r in zip(names, first)}
+    else:  # every surface, then every distance, as before there were workers (the phantom's outputs are compared
+        # byte for byte between runs, and a run with each distance right after its surface once differed in one)
+        out, usable = {}, {}
+        for n in names:
+            out[n], usable[n] = simplified(n, budget[n])
+        dist = {n: hausdorff_mm(meshes[n], out[n]) for n in names}
     for _ in range(max_rounds):
         can_grow = [n for n in meshes if n != donor and len(out[n].vertices) < len(meshes[n].vertices)]
         must = [n for n in can_grow if not usable[n]]
