@@ -136,26 +136,23 @@ def decimate_within(meshes: dict[str, trimesh.Trimesh], budget: dict[str, int], 
     def simplified(name, target):
         return _simplified(name, meshes[name], target, fix)
 
-    names = list(meshes)
-    args = (names, [meshes[n] for n in names], [budget[n] for n in names], [fix] * len(names))
-    if workers > 1 and len(names) > 1 and sum(len(m.faces) for m in meshes.values()) >= min_parallel_faces:
+    if workers > 1 and len(meshes) > 1 and sum(len(m.faces) for m in meshes.values()) >= min_parallel_faces:
         import multiprocessing as mp  # noqa: PLC0415
         from concurrent.futures import ProcessPoolExecutor  # noqa: PLC0415
 
-        # largest first, so that the last surface to finish is a small one
-        order = sorted(range(len(names)), key=lambda i: -len(meshes[names[i]].faces))
+        names = sorted(meshes, key=lambda n: -len(meshes[n].faces))  # largest first: the last to finish is small
         with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as pool:
-            done = dict(zip(order, pool.map(_first_pass, *([a[i] for i in order] for a in args))))
-        first = [done[i] for i in range(len(names))]
-        out = {n: r[0] for n, r in zip(names, first)}
-        usable = {n: r[1] for n, r in zip(names, first)}
-        dist = {n: r[2] for n, r in zip(names, first)}
+            first = dict(zip(names, pool.map(_first_pass, names, [meshes[n] for n in names],
+                                             [budget[n] for n in names], [fix] * len(names))))
+        out = {n: first[n][0] for n in meshes}
+        usable = {n: first[n][1] for n in meshes}
+        dist = {n: first[n][2] for n in meshes}
     else:  # every surface, then every distance, as before there were workers (the phantom's outputs are compared
         # byte for byte between runs, and a run with each distance right after its surface once differed in one)
         out, usable = {}, {}
-        for n in names:
+        for n in meshes:
             out[n], usable[n] = simplified(n, budget[n])
-        dist = {n: hausdorff_mm(meshes[n], out[n]) for n in names}
+        dist = {n: hausdorff_mm(meshes[n], out[n]) for n in meshes}
     for _ in range(max_rounds):
         can_grow = [n for n in meshes if n != donor and len(out[n].vertices) < len(meshes[n].vertices)]
         must = [n for n in can_grow if not usable[n]]

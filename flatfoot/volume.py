@@ -405,9 +405,8 @@ def flip_flat_tets(mesh: VolumeMesh, neighbours=None) -> int:
     for f in flat:  # a handful at most: a loop over them, not over the mesh
         across = {tuple(sh): int(o) for x, o, sh in ((a, b, shared), (b, a, shared)) for o, sh in zip(o[x == f],
                                                                                               sh[x == f])}
-        done = False
+        done, v = False, tets[f]
         for i, j, k, l in ((0, 2, 1, 3), (1, 3, 0, 2), (0, 1, 2, 3), (2, 3, 0, 1), (0, 3, 1, 2), (1, 2, 0, 3)):
-            v = tets[f]
             n1, n2 = across.get(tuple(sorted((v[i], v[j], v[k])))), across.get(tuple(sorted((v[i], v[j], v[l]))))
             if n1 is None or n2 is None or region[n1] != region[n2] or n1 in drop or n2 in drop:
                 continue
@@ -557,7 +556,7 @@ def refine(plc: PLC, tendons: dict[str, dict], cut_point: np.ndarray, cut_normal
     level of a convergence study is this on the PLC of the profile's mesh. Returns the mesh and its figures."""
     t0 = time.perf_counter()
     mesh, info = tetrahedralize(plc, params)
-    nb = face_neighbours(mesh.tets)  # the tets stay as they are below, so their face pairs are found once
+    nb = face_neighbours(mesh.tets)  # found once: only a flat-tet flip below changes the tets (then found again)
     info["n_healed_tets"] = heal_regions(mesh, plc, nb)
     info["n_soft_tissue_pockets"] = split_pockets(mesh, nb)
     info["n_flat_tets_flipped"] = flip_flat_tets(mesh, nb)
