@@ -55,16 +55,31 @@ def restore_volume(mesh: trimesh.Trimesh, volume: float, rounds: int = 3,
     return out
 
 
-def hausdorff_mm(a: trimesh.Trimesh, b: trimesh.Trimesh) -> float:
-    """Symmetric Hausdorff distance between two surfaces (mm), sampled on vertices, edges and faces."""
+def _one_sided_mm(ms: pymeshlab.MeshSet, sampled: int, target: int, cloud: int, samplenum: int) -> float:
+    """Farthest sample of mesh ``sampled`` (its vertices, points along its edges, and the point cloud ``cloud``
+    drawn on its faces) from the surface of mesh ``target``, all meshes of ``ms`` (mm)."""
+    edges = ms.get_hausdorff_distance(sampledmesh=sampled, targetmesh=target, samplevert=True, sampleedge=True,
+                                      sampleface=False, samplenum=samplenum)
+    faces = ms.get_hausdorff_distance(sampledmesh=cloud, targetmesh=target, samplevert=True, sampleedge=False,
+                                      sampleface=False, samplenum=ms.mesh(cloud).vertex_number())
+    return max(edges["max"], faces["max"])
+
+
+def hausdorff_mm(a: trimesh.Trimesh, b: trimesh.Trimesh, seed: int = 0) -> float:
+    """Symmetric Hausdorff distance between two surfaces (mm), sampled on vertices, edges and faces.
+
+    The face samples are drawn here with a seeded generator (area-weighted, as MeshLab's Monte Carlo sampling),
+    because MeshLab's own face sampling draws from one generator per process that earlier calls have moved on: the
+    same pair of surfaces then gave distances differing in the third digit, depending on what ran before.
+    """
+    samplenum = max(len(a.faces), len(b.faces)) * 4
     ms = pymeshlab.MeshSet()
     for m in (a, b):
         ms.add_mesh(pymeshlab.Mesh(np.asarray(m.vertices, dtype=np.float64), np.asarray(m.faces, dtype=np.int32)))
-    one = ms.get_hausdorff_distance(sampledmesh=0, targetmesh=1, samplevert=True, sampleedge=True, sampleface=True,
-                                    samplenum=max(len(a.faces), len(b.faces)) * 4)
-    two = ms.get_hausdorff_distance(sampledmesh=1, targetmesh=0, samplevert=True, sampleedge=True, sampleface=True,
-                                    samplenum=max(len(a.faces), len(b.faces)) * 4)
-    return float(max(one["max"], two["max"]))
+    for m in (a, b):
+        points, _ = trimesh.sample.sample_surface(m, samplenum, seed=seed)
+        ms.add_mesh(pymeshlab.Mesh(np.asarray(points, dtype=np.float64)))
+    return float(max(_one_sided_mm(ms, 0, 1, 2, samplenum), _one_sided_mm(ms, 1, 0, 3, samplenum)))
 
 
 #: Fewest nodes a simplified surface keeps.

@@ -232,6 +232,28 @@ def test_simplifying_in_two_processes_gives_the_one_process_surfaces_exactly():
         assert np.array_equal(one[n].vertices, two[n].vertices) and np.array_equal(one[n].faces, two[n].faces), n
 
 
+def test_hausdorff_distance_finds_a_hole_inside_a_face_whatever_ran_before():
+    """A square of two triangles against the same square with a 4 × 4 mm hole: the farthest point of the square from
+    the holed one is the hole's centre, 2 mm away, off every edge of the square, so only face samples find it.
+    MeshLab's own face sampling gave 1.71-1.89 mm in four calls, one after another; ours gives one value however
+    MeshLab's generator has moved on, and each seed comes within 0.5 mm of 2 mm (107 samples fall in the hole)."""
+    from flatfoot import simplify
+
+    square = trimesh.Trimesh([[0, 0, 0], [10, 0, 0], [10, 10, 0], [0, 10, 0]], [[0, 1, 3], [1, 2, 3]], process=False)
+    x, y = np.meshgrid(np.arange(11.0), np.arange(11.0), indexing="ij")
+    node = np.arange(121).reshape(11, 11)
+    cells = [(i, j) for i in range(10) for j in range(10) if not (2 <= i < 6 and 2 <= j < 6)]
+    faces = [f for i, j in cells for f in ([node[i, j], node[i + 1, j], node[i + 1, j + 1]],
+                                           [node[i, j], node[i + 1, j + 1], node[i, j + 1]])]
+    holed = trimesh.Trimesh(np.c_[x.ravel(), y.ravel(), np.zeros(121)], faces, process=False)
+    first = simplify.hausdorff_mm(square, holed)
+    for _ in range(3):
+        simplify._meshset(holed).generate_sampling_montecarlo(samplenum=500)  # moves MeshLab's generator on
+        assert simplify.hausdorff_mm(square, holed) == first
+    assert all(1.5 < simplify.hausdorff_mm(square, holed, seed=s) <= 2.0 for s in range(4))
+    assert simplify.hausdorff_mm(holed, square) == simplify.hausdorff_mm(square, holed)  # symmetric
+
+
 def test_cap_tiling_check_sees_an_overlap(phantom):
     from flatfoot import frame, shank
 
