@@ -79,6 +79,7 @@ class Structure:
     end_direction: np.ndarray | None = None  #: tendons: unit pull direction at the proximal end
     end_vertices: np.ndarray | None = None  #: tendons: indices of the proximal end-face vertices in ``mesh``
     crossings: int | None = None  #: straps: free faces crossing something when built (None: not yet tested)
+    thickness_fraction: float = 1.0  #: straps placed only when thinned: the fraction of the table's thickness
 
 
 @dataclass
@@ -827,7 +828,8 @@ def table(structures: dict[str, Structure]) -> pd.DataFrame:
         rows.append({"structure": s.name, "kind": s.kind, "shape": s.shape, "bones": " – ".join(s.bones),
                      "length_mm": s.length_mm, "mean_cross_section_mm2": vol / s.length_mm if s.length_mm else np.nan,
                      "volume_mm3": vol, "patch_faces": " / ".join(str(len(p.faces)) for p in s.patches),
-                     "nodes": len(s.mesh.vertices), "faces": len(s.mesh.faces)})
+                     "nodes": len(s.mesh.vertices), "faces": len(s.mesh.faces),
+                     "thickness_fraction": s.thickness_fraction})
     return pd.DataFrame(rows).set_index("structure")
 
 
@@ -866,15 +868,16 @@ def build(bones: dict[str, trimesh.Trimesh], skin: trimesh.Trimesh, cut_point: n
 
     failed: dict[str, str] = {}
 
-    def add(name: str, make, *args) -> None:
+    def add(name: str, make, *args, how: str = "") -> Structure | None:
         try:
             s = make(*args)
         except ConnectiveError as exc:
-            failed[name] = f"{failed[name]}; as a round band: {exc}" if name in failed else str(exc)
-            return
+            failed[name] = f"{failed[name]}; {how}: {exc}" if name in failed else str(exc)
+            return None
         failed.pop(name, None)
         out[s.name] = s
         obstacles.add(s.name, s.mesh)
+        return s
 
     def give_up() -> None:
         if strict and failed:
@@ -906,10 +909,21 @@ def build(bones: dict[str, trimesh.Trimesh], skin: trimesh.Trimesh, cut_point: n
     _log(f"{len(tens)} tendons", t0, verbose)
     for row in order:
         if row.ligament in failed and row.side != "interosseous":
-            add(row.ligament, _ligament, row, placer, "band")
+            add(row.ligament, _ligament, row, placer, "band", how="as a round band")
     for row in fas.itertuples():
         if row.band in failed:
-            add(row.band, _fascia, row, placer, "band")
+            add(row.band, _fascia, row, placer, "band", how="as a round band")
+    # last, what is still missing as a strap of min_thickness_fraction of its table thickness: the thinnest a
+    # strap may become under thin skin; between crowded bones a thinner strap needs less free tissue above its
+    # patches and crosses less. Placed last, so it changes nothing placed before.
+    thinned: dict[str, str] = {}  #: why each thinned strap found no placement at its table thickness
+    for row in order:
+        if row.ligament in failed and row.side != "interosseous":
+            f, why = p.min_thickness_fraction, failed[row.ligament]
+            thin = add(row.ligament, _ligament, row._replace(thickness_mm=float(row.thickness_mm) * f), placer,
+                       how=f"as a strap of {f:g} × its thickness")
+            if thin is not None:
+                thin.thickness_fraction, thinned[row.ligament] = f, why
     give_up()
     out = {name: out[name] for name in list(ligs.ligament) + list(tens.tendon) + list(fas.band) if name in out}
     _log("round bands", t0, verbose)
@@ -930,6 +944,8 @@ def build(bones: dict[str, trimesh.Trimesh], skin: trimesh.Trimesh, cut_point: n
         "body_weight_N": float(body_weight_N),
         "foot_scale": scale,
         "n_failed": len(failed),
+        "n_thinned": len(thinned),
+        "thinned": thinned,
         "failed": failed,
         "connective_time_s": time.perf_counter() - t0,
     }

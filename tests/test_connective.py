@@ -401,6 +401,20 @@ def test_phantom_structures_are_clean_and_attached_to_exactly_their_bones(phanto
             assert s.end_direction @ normal > 0.99
     # every failure names its structure and says why
     assert all(name in reason for name, reason in ct.summary["failed"].items())
+    # a strap is its sheet moved along its side direction by at most its table thickness, or half of it where it
+    # was placed only as a half-thickness strap (the phantom has one, so both kinds are checked)
+    table = anatomy.ligaments().set_index("ligament")
+    thinned = ct.summary["thinned"]
+    assert ct.summary["n_thinned"] == len(thinned) >= 1
+    assert all(name in why and name not in ct.summary["failed"] for name, why in thinned.items())
+    for s in ct.structures.values():
+        if s.kind == "ligament" and s.shape == "strap":
+            v, n = s.mesh.vertices, anatomy.direction(ct.axes, table.loc[s.name, "side"])
+            lift = v[len(v) // 2:] - v[:len(v) // 2]
+            assert np.allclose(lift, np.outer(lift @ n, n), atol=1e-9), s.name
+            fraction = 0.5 if s.name in thinned else 1.0
+            assert s.thickness_fraction == fraction and tab.loc[s.name, "thickness_fraction"] == fraction
+            assert (lift @ n).max() <= fraction * float(table.loc[s.name, "thickness_mm"]) * ct.scale + 1e-9, s.name
 
 
 def _first_pairs(bones, skin):
