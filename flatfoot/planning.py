@@ -316,7 +316,7 @@ def settings_from(profile: dict) -> Settings:
         connective=replace(connective.ConnectiveParams(), attempts=int(g("attempts", 24)),
                            min_patch_separation_mm=g("min_patch_separation_mm", 8.0),
                            clearance_mm=g("clearance_mm", 0.6)),
-        mesh=volume.MeshParams(radius_edge=g("volume_radius_edge", 3.5),
+        mesh=volume.MeshParams(radius_edge=g("volume_radius_edge", 3.8),
                                min_dihedral_deg=g("volume_min_dihedral_deg", 0.0),
                                max_dihedral_deg=g("volume_max_dihedral_deg", 150.0),
                                soft_tissue_max_volume_mm3=g("volume_soft_tissue_max_volume_mm3", 0.0),

@@ -8,13 +8,13 @@ cantilever_levels: [1, 2, 4, 8]
 # 01_surface_meshes: joint space, soft tissue under the skin, and the surface-node budget for the paper's mesh size
 min_gap_mm: 1.0
 min_skin_clearance_mm: 1.0
-surface_node_budget: 5500   # with TetGen's q 3.5 below: within 15 % of the paper's 13,830 nodes and 66,051 tets
+surface_node_budget: 5500   # with TetGen's q 3.8 below: within 15 % of the paper's 13,830 nodes and 66,051 tets
 skin_node_weight: 0.2       # skin node density relative to the bones' (smooth: fewer nodes)
 keep_phalanges_separate: false
 carve_spacing_mm: 0.25     # grid of the joint-gap carving (finer: closer to the exact offset bisector, slower)
 # 03_volume_mesh: TetGen bounds (radius-edge, dihedral), largest tets per material (0: none), contact candidates,
 # and the largest tets of the finer levels for the convergence study (about 3x and 10x the paper's tets)
-volume_radius_edge: 3.5     # 3.0 gave 16 % more tets than the paper's once chapter 2 placed 51 ligaments
+volume_radius_edge: 3.8     # 3.5 gave 15.2 % more tets than the paper's once chapter 2 placed 52 ligaments (3.0: 16 % at 51)
 volume_min_dihedral_deg: 0.0   # no dihedral bound: with Y the thin tets lie on input faces, which TetGen may not split
 volume_soft_tissue_max_volume_mm3: 0.0
 volume_bone_max_volume_mm3: 0.0
