@@ -50,7 +50,8 @@ class ConnectiveParams:
     overhang_mm: float = 5.0  #: obstacle points more than this above a strap's first sheet are overhangs, not ground
     nearest_slack_mm: float = 4.0  #: tolerance on the closest distance within which ``toward`` chooses the pair
     max_plug_gap_mm: float = 8.0  #: interosseous ligaments span at most this joint gap
-    min_thickness_fraction: float = 0.5  #: a strap may thin to this fraction of its thickness under thin skin
+    min_thickness_fraction: float = 0.5  #: a strap may thin to this fraction of its thickness under thin skin;
+    #: a ligament that finds no other clean placement is tried last as a strap of this fraction of its thickness
     attempts: int = 24  #: candidate placements tried per structure before giving up
     repair_passes: int = 4  #: raises of a strap's bridge vertices whose faces still cross something
     repair_step_mm: float = 0.5  #: each such raise
@@ -926,7 +927,7 @@ def build(bones: dict[str, trimesh.Trimesh], skin: trimesh.Trimesh, cut_point: n
                 thin.thickness_fraction, thinned[row.ligament] = f, why
     give_up()
     out = {name: out[name] for name in list(ligs.ligament) + list(tens.tendon) + list(fas.band) if name in out}
-    _log("round bands", t0, verbose)
+    _log("round bands and thinner straps", t0, verbose)
     checks = check(out, bones, skin)
     tab = table(out).join(checks)
     _log("checked", t0, verbose)
