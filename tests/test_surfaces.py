@@ -236,7 +236,7 @@ def test_hausdorff_distance_finds_a_hole_inside_a_face_whatever_ran_before():
     """A square of two triangles against the same square with a 4 × 4 mm hole: the farthest point of the square from
     the holed one is the hole's centre, 2 mm away, off every edge of the square, so only face samples find it.
     MeshLab's own face sampling gave 1.71-1.89 mm in four calls, one after another; ours gives one value however
-    MeshLab's generator has moved on, and each seed comes within 0.5 mm of 2 mm (107 samples fall in the hole)."""
+    MeshLab's generator has moved on, and each seed comes within 0.5 mm of 2 mm (about 107 samples fall in the hole)."""
     from flatfoot import simplify
 
     square = trimesh.Trimesh([[0, 0, 0], [10, 0, 0], [10, 10, 0], [0, 10, 0]], [[0, 1, 3], [1, 2, 3]], process=False)
