@@ -159,15 +159,11 @@ def decimate_within(meshes: dict[str, trimesh.Trimesh], budget: dict[str, int], 
         with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as pool:
             first = dict(zip(names, pool.map(_first_pass, names, [meshes[n] for n in names],
                                              [budget[n] for n in names], [fix] * len(names))))
-        out = {n: first[n][0] for n in meshes}
-        usable = {n: first[n][1] for n in meshes}
-        dist = {n: first[n][2] for n in meshes}
-    else:  # every surface, then every distance, as before there were workers (the phantom's outputs are compared
-        # byte for byte between runs, and a run with each distance right after its surface once differed in one)
-        out, usable = {}, {}
-        for n in meshes:
-            out[n], usable[n] = simplified(n, budget[n])
-        dist = {n: hausdorff_mm(meshes[n], out[n]) for n in meshes}
+    else:  # any order gives the same distances: hausdorff_mm draws its face samples from its own seed
+        first = {n: _first_pass(n, meshes[n], budget[n], fix) for n in meshes}
+    out = {n: first[n][0] for n in meshes}
+    usable = {n: first[n][1] for n in meshes}
+    dist = {n: first[n][2] for n in meshes}
     for _ in range(max_rounds):
         can_grow = [n for n in meshes if n != donor and len(out[n].vertices) < len(meshes[n].vertices)]
         must = [n for n in can_grow if not usable[n]]
