@@ -26,7 +26,7 @@ import pandas as pd
 import trimesh
 from scipy.spatial import cKDTree
 
-from . import anatomy, attachments, intersect, levelset, lofts, routing
+from . import anatomy, attachments, intersect, levelset, lofts, proximity, routing
 from .attachments import AttachmentError, Obstacles, Patch
 from .frame import FootAxes, plantar_frame
 
@@ -776,9 +776,7 @@ def _polyline_length(line: np.ndarray) -> float:
 
 def _inside_skin(mesh: trimesh.Trimesh, skin: trimesh.Trimesh, margin: float) -> tuple[bool, float]:
     """Whether every vertex lies inside the skin, and the smallest depth (mm) below it."""
-    inside = skin.contains(mesh.vertices)
-    _, dist, _ = trimesh.proximity.closest_point(skin, mesh.vertices)
-    depth = np.where(inside, dist, -dist)
+    depth = -proximity.signed_gap(mesh.vertices, skin)
     return bool(depth.min() >= margin), float(depth.min())
 
 

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 import trimesh
+from scipy.spatial import cKDTree
 
 from . import intersect, levelset, proximity
 from .repair import umbrella_operator as _smoother
@@ -191,8 +192,7 @@ def ensure_clearance(skin: trimesh.Trimesh, bones: dict[str, trimesh.Trimesh], c
     S = _smoother(skin)
 
     def depths(surface):  # tissue thickness over every bone vertex
-        pd_surface = proximity.polydata(surface)
-        return {n: -proximity.signed_gap(m.vertices, pd_surface) for n, m in bones.items()}
+        return {n: -proximity.signed_gap(m.vertices, surface) for n, m in bones.items()}
 
     depth_all = depths(skin)
     start = min(float(d.min()) for d in depth_all.values())
@@ -326,6 +326,18 @@ def _carve_if_close(a: trimesh.Trimesh, b: trimesh.Trimesh, g: float | None, min
     return pair, g, proximity.min_gap(*pair, margin=margin) if verbose else None
 
 
+def _outside_of(raw: trimesh.Trimesh, carved: trimesh.Trimesh) -> np.ndarray:
+    """How far outside the carved surface each vertex of the raw one lies (mm). The carving keeps the raw vertices
+    away from the contacts (up to the rounding of the trip into the foot frame and back, about 1e-13 mm): those get
+    0 and only the others are measured (on the default foot 1–34 % of a carved bone's vertices; measuring all of them
+    took 8 s, in the main process after the carving's workers)."""
+    kept, _ = cKDTree(carved.vertices).query(raw.vertices, distance_upper_bound=1e-9)
+    out = np.zeros(len(raw.vertices))
+    gone = ~np.isfinite(kept)
+    out[gone] = proximity.signed_gap(raw.vertices[gone], carved)
+    return out
+
+
 def carve_gaps(meshes: dict[str, trimesh.Trimesh], min_gap_mm: float = 1.0, spacing_mm: float = 0.25,
                margin_mm: float = 0.2, verbose: bool = False, axes=None,
                workers: int = 1) -> tuple[dict[str, trimesh.Trimesh], GapReport]:
@@ -421,8 +433,7 @@ def carve_gaps(meshes: dict[str, trimesh.Trimesh], min_gap_mm: float = 1.0, spac
     for n, m in current.items():
         if m.body_count != 1 or not m.is_watertight:
             raise ValueError(f"carving the joint gaps split or opened '{n}' ({m.body_count} pieces)")
-    removed = {n: proximity.signed_gap(meshes[n].vertices, current[n]) if n in carved else np.zeros(1)
-               for n in meshes}  # how far outside the carved bone each vertex of the raw one lies
+    removed = {n: _outside_of(meshes[n], current[n]) if n in carved else np.zeros(1) for n in meshes}
     return current, GapReport(0, min(before_pairs.values(), default=np.inf), after,
                               {n: int((d > 1e-6).sum()) for n, d in removed.items()},
                               {n: float(d.max()) for n, d in removed.items()})

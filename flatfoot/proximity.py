@@ -13,34 +13,41 @@ def polydata(mesh: trimesh.Trimesh) -> pv.PolyData:
     return pv.PolyData(np.asarray(mesh.vertices, dtype=float), faces)
 
 
-def unsigned_distance(points: np.ndarray, surface: pv.PolyData) -> np.ndarray:
-    """Distance from each point to the triangles of ``surface`` (mm), without a side."""
-    points = np.asarray(points, dtype=float)
+def _vertices_faces(mesh: trimesh.Trimesh | pv.PolyData) -> tuple[np.ndarray, np.ndarray]:
+    if isinstance(mesh, pv.PolyData):
+        return np.asarray(mesh.points, dtype=np.float64), np.asarray(mesh.faces, dtype=np.int64).reshape(-1, 4)[:, 1:]
+    return np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces, dtype=np.int64)
+
+
+def _distance(points: np.ndarray, mesh: trimesh.Trimesh | pv.PolyData, sign) -> np.ndarray:
+    import igl  # noqa: PLC0415
+
+    points = np.ascontiguousarray(points, dtype=np.float64)
     if len(points) == 0:
         return np.empty(0)
-    return np.abs(np.asarray(pv.PolyData(points).compute_implicit_distance(surface)["implicit_distance"], float))
+    V, F = _vertices_faces(mesh)
+    return np.asarray(igl.signed_distance(points, V, F, sign)[0], dtype=float)
+
+
+def unsigned_distance(points: np.ndarray, surface: trimesh.Trimesh | pv.PolyData) -> np.ndarray:
+    """Distance from each point to the triangles of ``surface`` (mm), without a side (libigl's exact point–triangle
+    distance)."""
+    import igl  # noqa: PLC0415
+
+    return np.abs(_distance(points, surface, igl.SIGNED_DISTANCE_TYPE_UNSIGNED))
 
 
 def signed_gap(points: np.ndarray, mesh: trimesh.Trimesh | pv.PolyData) -> np.ndarray:
     """Distance from each point to ``mesh`` (mm): positive outside, negative inside.
 
-    The distance is VTK's implicit poly-data distance. VTK reads the side from the normal at the
-    closest point, which can be wrong where that point is on an edge or a vertex; so for a closed
-    trimesh every point VTK calls inside is re-checked by ray casting (trimesh ``contains``). An open
-    but consistently oriented surface (a skin cut at the hip) keeps VTK's side.
+    libigl's exact point–triangle distance (over an AABB tree of the triangles), with the side from the
+    angle-weighted pseudonormal of the closest feature — face, edge or vertex — which is exact for a closed,
+    consistently oriented surface (Bærentzen & Aanæs 2005, IEEE TVCG 11:243). An open but consistently oriented
+    surface (a skin cut at the shank) gets its side by the same rule.
     """
-    points = np.asarray(points, dtype=float)
-    if len(points) == 0:
-        return np.empty(0)
-    surface = mesh if isinstance(mesh, pv.PolyData) else polydata(mesh)
-    probe = pv.PolyData(points).compute_implicit_distance(surface)
-    d = np.asarray(probe["implicit_distance"], dtype=float)
-    if isinstance(mesh, trimesh.Trimesh) and mesh.is_watertight:
-        inside = np.flatnonzero(d < 0)
-        if len(inside):
-            wrong = ~mesh.contains(points[inside])
-            d[inside[wrong]] *= -1.0
-    return d
+    import igl  # noqa: PLC0415
+
+    return _distance(points, mesh, igl.SIGNED_DISTANCE_TYPE_PSEUDONORMAL)
 
 
 def near_box(points: np.ndarray, bounds: np.ndarray, margin: float) -> np.ndarray:
@@ -77,8 +84,7 @@ def nearest_neighbours(bones: dict[str, trimesh.Trimesh], margin: float = 10.0) 
 
 def skin_clearance(bones: dict[str, trimesh.Trimesh], skin: trimesh.Trimesh) -> dict[str, float]:
     """Per bone, the least soft-tissue thickness between it and the skin (mm; negative = it pierces the skin)."""
-    surface = polydata(skin)
-    return {n: float(-signed_gap(m.vertices, surface).max()) for n, m in bones.items()}
+    return {n: float(-signed_gap(m.vertices, skin).max()) for n, m in bones.items()}
 
 
 def grid_inside(mesh: trimesh.Trimesh, origin: np.ndarray, spacing: float, dims: np.ndarray) -> np.ndarray:

@@ -103,10 +103,9 @@ def prepare_surfaces(patient: Patient, params: SurfaceParams | None = None, verb
     if generated:
         _log(f"soft-tissue envelope generated ({len(skin_raw.vertices)} nodes)", t0, verbose)
     skin, reports["skin"] = repair_surface(skin_raw, patient.skin_file or "generated envelope", closed=False)
-    skin_vtk = proximity.polydata(skin)  # VTK's side of the closest point: good enough for a fraction
     for name, mesh in repaired.items():
         sample = mesh.vertices[:: max(1, len(mesh.vertices) // 200)]
-        outside = float((proximity.signed_gap(sample, skin_vtk) > 0).mean())
+        outside = float((proximity.signed_gap(sample, skin) > 0).mean())
         if outside > params.max_outside_fraction:
             raise SurfaceError(f"{patient.bone_files[name]}: the bone lies {outside:.0%} outside the skin "
                                f"({patient.skin_file}); both must be segmented from the same scan, in one frame")

@@ -53,6 +53,17 @@ def test_signed_gap_matches_a_sphere():
     np.testing.assert_allclose(got, radii - r, atol=0.02)
 
 
+def test_signed_gap_takes_an_open_surface_side_from_its_orientation():
+    """A skin cut open (a sphere without its top cap): points whose closest surface point is away from the opening
+    keep the closed sphere's side and distance |p| − r."""
+    r = 10.0
+    sphere = trimesh.creation.icosphere(subdivisions=5, radius=r)
+    open_ = sphere.submesh([np.flatnonzero(sphere.triangles_center[:, 2] < 6.0)], append=True)
+    assert not open_.is_watertight
+    pts = np.array([[0, 0, -5.0], [0, 0, -12.0], [3.0, 0, 0], [0, 12.0, 3.0], [0, -4.0, 2.0]])
+    np.testing.assert_allclose(proximity.signed_gap(pts, open_), np.linalg.norm(pts, axis=1) - r, atol=0.02)
+
+
 def test_min_gap_of_two_spheres_and_an_overlap():
     a = trimesh.creation.icosphere(subdivisions=4, radius=5.0)
     b = a.copy()
@@ -65,7 +76,7 @@ def test_min_gap_of_two_spheres_and_an_overlap():
 
 
 def test_signed_gap_agrees_with_trimesh_ray_test(default_patient):
-    """Cross-check VTK's signed distance with trimesh's independent closest-point + ray-casting one."""
+    """Cross-check libigl's signed distance with trimesh's independent closest-point + ray-casting one."""
     a, b = default_patient.bones["cuboid"], default_patient.bones["lateral_cuneiform"]
     pts = a.vertices[::7]
     ours = proximity.signed_gap(pts, b)

@@ -194,6 +194,10 @@ def test_carving_opens_an_exact_gap_without_touching_the_rest():
     assert a.volume - a2.volume == pytest.approx(cap, rel=0.15)  # grid error ≈ 0.1 mm of cap height
     far = a.vertices[:, 0] < 2.0
     assert np.abs(proximity.signed_gap(a.vertices[far], a2)).max() < 1e-6
+    # the carving report measures only the raw vertices the carved surface lost: the same as measuring them all
+    full, quick = proximity.signed_gap(a.vertices, a2), gaps._outside_of(a, a2)
+    assert (quick != 0).sum() < 0.2 * len(quick) and (full > 0.5).sum() > 10
+    np.testing.assert_allclose(quick, full, atol=1e-9)
 
 
 def test_carving_pairs_in_two_processes_gives_the_one_process_surfaces_exactly():
