@@ -15,6 +15,7 @@ import numpy as np
 import trimesh
 from scipy.spatial import cKDTree
 
+from . import proximity
 from .intersect import box_meets
 
 
@@ -38,7 +39,7 @@ class Obstacles:
 
     def __init__(self, meshes: dict[str, trimesh.Trimesh]):
         self.meshes: dict[str, trimesh.Trimesh] = {}
-        self._rays: dict[str, trimesh.ray.ray_triangle.RayMeshIntersector] = {}
+        self._trees: dict[str, tuple] = {}  #: per surface: libigl's AABB tree of its triangles, vertices, faces
         self.version = 0  #: changes whenever a surface is added, so caches of distances know they are stale
         self.grid_cache: dict = {}  #: routing's distance grids of this set of surfaces (and of the skin)
         for name, mesh in meshes.items():
@@ -46,7 +47,12 @@ class Obstacles:
 
     def add(self, name: str, mesh: trimesh.Trimesh) -> None:
         self.meshes[name] = mesh
-        self._rays[name] = trimesh.ray.ray_triangle.RayMeshIntersector(mesh)
+        import igl  # noqa: PLC0415
+
+        V, F = np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces, dtype=np.int64)
+        tree = igl.AABB()
+        tree.init(V, F)
+        self._trees[name] = (tree, V, F)
         self.version += 1
 
     def near(self, lo: np.ndarray, hi: np.ndarray, margin: float = 0.0) -> list[trimesh.Trimesh]:
@@ -55,22 +61,23 @@ class Obstacles:
 
     def first_hit(self, origins: np.ndarray, direction: np.ndarray, max_dist: float,
                   skip: tuple[str, ...] = ()) -> np.ndarray:
-        """Distance along ``direction`` from each origin to the first surface within ``max_dist`` (inf if none)."""
+        """Distance along ``direction`` (a unit vector) from each origin to the first surface within ``max_dist``
+        (inf if none), by libigl's ray–triangle test over each surface's AABB tree."""
         origins = np.atleast_2d(origins)
         out = np.full(len(origins), np.inf)
         if not len(origins):
             return out
         lo = np.minimum(origins.min(0), (origins + max_dist * direction).min(0))
         hi = np.maximum(origins.max(0), (origins + max_dist * direction).max(0))
-        dirs = np.tile(direction, (len(origins), 1))
+        origins = np.ascontiguousarray(origins, dtype=np.float64)
+        dirs = np.ascontiguousarray(np.tile(np.asarray(direction, dtype=np.float64), (len(origins), 1)))
         for name, mesh in self.meshes.items():
             if name in skip or not box_meets(mesh, lo, hi):
                 continue
-            loc, ray, _ = self._rays[name].intersects_location(origins, dirs, multiple_hits=True)
-            if len(ray):
-                d = np.einsum("ij,j->i", loc - origins[ray], direction)
-                ok = d > 0
-                np.minimum.at(out, ray[ok], d[ok])
+            tree, V, F = self._trees[name]
+            face, t, _ = tree.intersect_ray_first(V, F, origins, dirs)
+            hit = (face >= 0) & (t > 0)
+            out[hit] = np.minimum(out[hit], t[hit])
         out[out > max_dist] = np.inf
         return out
 
@@ -84,8 +91,7 @@ class Obstacles:
         for mesh in self.meshes.values():
             if not box_meets(mesh, lo, hi):
                 continue
-            _, d, _ = trimesh.proximity.closest_point(mesh, points)
-            out = np.minimum(out, d)
+            out = np.minimum(out, proximity.unsigned_distance(points, mesh))
         return out
 
 
