@@ -42,11 +42,13 @@ class Obstacles:
         self._trees: dict[str, tuple] = {}  #: per surface: libigl's AABB tree of its triangles, vertices, faces
         self.version = 0  #: changes whenever a surface is added, so caches of distances know they are stale
         self.grid_cache: dict = {}  #: routing's distance grids of this set of surfaces (and of the skin)
+        self.shared: dict[str, tuple] = {}  #: structures: vertex ranges copied from their bones (routing skips them)
         for name, mesh in meshes.items():
             self.add(name, mesh)
 
-    def add(self, name: str, mesh: trimesh.Trimesh) -> None:
+    def add(self, name: str, mesh: trimesh.Trimesh, shared: tuple = ()) -> None:
         self.meshes[name] = mesh
+        self.shared[name] = tuple(shared)
         import igl  # noqa: PLC0415
 
         V, F = np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces, dtype=np.int64)

@@ -875,7 +875,7 @@ def build(bones: dict[str, trimesh.Trimesh], skin: trimesh.Trimesh, cut_point: n
             return None
         failed.pop(name, None)
         out[s.name] = s
-        obstacles.add(s.name, s.mesh)
+        obstacles.add(s.name, s.mesh, s.patch_ranges)
         return s
 
     def give_up() -> None:

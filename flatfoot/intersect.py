@@ -36,7 +36,65 @@ def crossing_face_mask(a: trimesh.Trimesh, others: list[trimesh.Trimesh]) -> np.
     near = [m for m in (_faces_in_box(o, lo, hi) for o in others) if len(m.faces)]
     ms = _merged([a] + near)
     ms.compute_selection_by_self_intersections_per_face()
-    return np.asarray(ms.current_mesh().face_selection_array()[:len(a.faces)], dtype=bool)
+    mask = np.asarray(ms.current_mesh().face_selection_array()[:len(a.faces)], dtype=bool)
+    if mask.any():
+        mask[mask] = _cross_beyond_touching(a, near, np.flatnonzero(mask))
+    return mask
+
+
+def _cross_beyond_touching(a: trimesh.Trimesh, others: list[trimesh.Trimesh], faces: np.ndarray,
+                           shrink: float = 1e-6) -> np.ndarray:
+    """For each of ``faces`` of ``a`` (flagged by VCG): whether it still crosses another face of ``a`` or a face of
+    ``others`` when both triangles are shrunk about their centroids by ``shrink`` of their size.
+
+    VCG's test decides by the rounding of the coordinates where two faces only touch: neighbours that share an edge
+    and lie in one plane (the two triangles of each wall quad of a strap), or faces that share a vertex. On the
+    default foot, moving the surfaces by 1e-11 mm turned two such touching wall faces of one strap into a "crossing",
+    which raised the strap by another 0.5 mm and, structure after structure, moved tendons by up to 11 mm. Shrunk
+    copies of touching faces are apart by about ``shrink`` of their size, so only faces that cross by more than that
+    count. The test: some edge of one triangle passes through the inside of the other (Möller–Trumbore), which holds
+    for every pair of crossing triangles that are not coplanar."""
+    T = a.triangles[faces]
+    pool = np.concatenate([a.triangles] + [o.triangles for o in others])
+    lo_t, hi_t = T.min(axis=1), T.max(axis=1)
+    lo_p, hi_p = pool.min(axis=1), pool.max(axis=1)
+    near = np.flatnonzero(np.all((lo_p <= hi_t.max(axis=0)) & (hi_p >= lo_t.min(axis=0)), axis=1))
+    meets = np.all((lo_t[:, None] <= hi_p[near][None]) & (hi_t[:, None] >= lo_p[near][None]), axis=2)
+    meets &= near[None, :] != faces[:, None]  # not with itself (a's faces come first in the pool)
+    i, j = np.nonzero(meets)
+    if not len(i):
+        return np.zeros(len(faces), dtype=bool)
+    X, Y = _shrunk(T[i], shrink), _shrunk(pool[near[j]], shrink)
+    hit = _edges_pierce(X, Y) | _edges_pierce(Y, X)
+    out = np.zeros(len(faces), dtype=bool)
+    out[i[hit]] = True
+    return out
+
+
+def _shrunk(T: np.ndarray, s: float) -> np.ndarray:
+    c = T.mean(axis=1, keepdims=True)
+    return c + (1.0 - s) * (T - c)
+
+
+def _edges_pierce(X: np.ndarray, Y: np.ndarray) -> np.ndarray:
+    """Per pair k: whether one of the three edges of triangle X[k] passes through the inside of triangle Y[k]."""
+    A, B, C = Y[:, 0], Y[:, 1], Y[:, 2]
+    e1, e2 = B - A, C - A
+    hit = np.zeros(len(X), dtype=bool)
+    size = np.linalg.norm(e1, axis=1) * np.linalg.norm(e2, axis=1)
+    for p, q in ((0, 1), (1, 2), (2, 0)):
+        P0, d = X[:, p], X[:, q] - X[:, p]
+        h = np.cross(d, e2)
+        det = np.einsum("ij,ij->i", e1, h)
+        ok = np.abs(det) > 1e-12 * size * np.linalg.norm(d, axis=1)  # the edge is not parallel to Y's plane
+        f = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
+        r = P0 - A
+        u = f * np.einsum("ij,ij->i", r, h)
+        qv = np.cross(r, e1)
+        v = f * np.einsum("ij,ij->i", d, qv)
+        t = f * np.einsum("ij,ij->i", e2, qv)
+        hit |= ok & (u > 0) & (v > 0) & (u + v < 1) & (t > 0) & (t < 1)
+    return hit
 
 
 def _faces_in_box(mesh: trimesh.Trimesh, lo: np.ndarray, hi: np.ndarray, pad: float = 1e-6) -> trimesh.Trimesh:

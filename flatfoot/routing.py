@@ -15,7 +15,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 import scipy.sparse as sp
 from scipy import ndimage
-from scipy.sparse.csgraph import dijkstra
+from scipy.sparse.csgraph import connected_components, dijkstra
 from scipy.spatial import cKDTree
 
 from . import levelset
@@ -49,19 +49,44 @@ def _mesh_samples(mesh, step):
     got = mesh._cache[key]
     if got is None:
         x, f = levelset.lattice_samples(mesh, step, cache=True)
+        x, f, normals = _merge_shared_samples(x, f, mesh.face_normals)
         by_face = np.argsort(f, kind="stable")
         first = np.searchsorted(f[by_face], np.arange(len(mesh.faces) + 1))
         tri = mesh.triangles
-        got = (x, mesh.face_normals[f], np.asarray(mesh.vertices), np.asarray(mesh.vertex_normals), by_face, first,
-               tri.min(axis=1), tri.max(axis=1))
+        got = (x, normals, np.asarray(mesh.vertices), np.asarray(mesh.vertex_normals), by_face, first,
+               tri.min(axis=1), tri.max(axis=1), f)
         mesh._cache[key] = got
     return got
+
+
+def _merge_shared_samples(x: np.ndarray, f: np.ndarray, face_normals: np.ndarray):
+    """One sample for each point that several faces' lattices share (their common edges and vertices), with the
+    normalised sum of those faces' normals: the edge's pseudonormal, which tells the side of a point nearest that
+    edge correctly. Each face samples its own edges, so a shared point had come once per face, a few 1e-14 mm
+    apart, and which of them was nearest to a grid point — and so whose normal gave the side — was decided by
+    rounding: near a crease, a change of 1e-11 mm in the surfaces turned 463 grid points of a tendon's free space
+    (of 1.4 million) from outside a bone to inside. Returns the samples (the first of each shared point, in order),
+    the face each is kept with, and the normals."""
+    n = face_normals[f]
+    pairs = cKDTree(x).query_pairs(1e-9, output_type="ndarray")
+    if not len(pairs):
+        return x, f, n
+    graph = sp.coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(x), len(x)))
+    _, label = connected_components(graph, directed=False)
+    total = np.zeros((label.max() + 1, 3))
+    np.add.at(total, label, n)
+    keep = np.zeros(len(x), dtype=bool)
+    keep[np.unique(label, return_index=True)[1]] = True  # the first sample of each point
+    merged = total[label[keep]]
+    length = np.linalg.norm(merged, axis=1, keepdims=True)
+    merged = np.where(length > 1e-12, merged / np.maximum(length, 1e-12), n[keep])  # opposite faces: keep one's
+    return x[keep], f[keep], merged
 
 
 def _in_box(samples, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     """Indices, in order, of the samples (from :func:`_mesh_samples`) inside the box [lo, hi]. A sample lies in its
     face's bounding box, so only the samples of faces whose bounding box meets the box are tested."""
-    x, _, _, _, by_face, first, f_lo, f_hi = samples
+    x, _, _, _, by_face, first, f_lo, f_hi, _ = samples
     faces = np.flatnonzero(np.all((f_hi >= lo) & (f_lo <= hi), axis=1))
     counts = first[faces + 1] - first[faces]
     if not counts.sum():
@@ -71,19 +96,32 @@ def _in_box(samples, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     return np.sort(idx[np.all((x[idx] >= lo) & (x[idx] <= hi), axis=1)])
 
 
-def _samples(meshes, lo, hi, step):
+def _samples(meshes, lo, hi, step, shared=None):
     """Fine samples (with their face normals) of the surfaces near the box, and every vertex (with its vertex
     normal) of those surfaces: the fine ones give distances near a surface, the coarse ones the side far away
-    (also when no surface comes near the box: a box deep inside the skin is inside it)."""
+    (also when no surface comes near the box: a box deep inside the skin is inside it).
+
+    ``shared`` (optional, one entry per surface): the vertex ranges of a structure copied from its bones (its end
+    faces are those bones' faces, facing the other way). Their samples and vertices are left out: where a structure
+    meets its bone, the bone's side holds (a point there is inside the bone, not outside the structure). With them
+    in, the bone's and the structure's samples at the same point tied, and rounding chose which normal gave the side
+    of the points inside the bone near a patch (597 grid points of one tendon on the default foot were called free
+    there by one run and not by another)."""
     pts, nrm, vx, vn = [], [], [], []
-    for m in meshes:
-        samples = _mesh_samples(m, step)
-        x, xn, v, n = samples[:4]
-        vx.append(v)
-        vn.append(n)
-        if not box_meets(m, lo, hi):
+    for k, m in enumerate(meshes):
+        v, n = np.asarray(m.vertices), np.asarray(m.vertex_normals)
+        on_bone = np.zeros(len(v), dtype=bool)
+        for a, b in (shared[k] if shared is not None else ()):
+            on_bone[a:b] = True
+        vx.append(v[~on_bone])
+        vn.append(n[~on_bone])
+        if not box_meets(m, lo, hi):  # far surfaces give their vertices only: no need to sample them at this step
             continue
+        samples = _mesh_samples(m, step)
+        x, xn = samples[:2]
         keep = _in_box(samples, lo - 2 * step, hi + 2 * step)
+        if on_bone.any():
+            keep = keep[~on_bone[m.faces[samples[8][keep]]].all(axis=1)]
         pts.append(x[keep])
         nrm.append(xn[keep])
     if not vx:
@@ -184,8 +222,13 @@ def _screen_index(dims) -> np.ndarray:
     return np.ravel_multi_index((ijk[0] // 2 * 2, ijk[1] // 2 * 2, ijk[2] // 2 * 2), dims)
 
 
-def _graph(free: np.ndarray, spacing: float) -> tuple[sp.csr_matrix, np.ndarray]:
-    """26-neighbour graph of the free voxels (edge weight = step length) and the voxel id of each node."""
+def _graph(free: np.ndarray) -> tuple[sp.csr_matrix, np.ndarray]:
+    """26-neighbour graph of the free voxels and the voxel id of each node. Edge weight: the step's length in
+    micro-voxels, rounded to a whole number (1,000,000, 1,414,214 or 1,732,051), so that path lengths are sums of
+    whole numbers, exact in floating point. With lengths in mm, paths of the same length (there are many on a grid)
+    differed by rounding, and which of them Dijkstra's algorithm returned changed with the last bit of the voxel
+    size: a change of 1e-11 mm in chapter 1's surfaces moved the default foot's tendons by up to 11 mm. The grid is
+    regular, so the shortest paths in voxels are the shortest in mm."""
     ids = np.flatnonzero(free.ravel())
     node = -np.ones(free.size, dtype=np.int64)
     node[ids] = np.arange(len(ids))
@@ -201,7 +244,7 @@ def _graph(free: np.ndarray, spacing: float) -> tuple[sp.csr_matrix, np.ndarray]
         good = tgt >= 0
         rows.append(np.arange(len(ids))[ok][good])
         cols.append(tgt[good])
-        w.append(np.full(good.sum(), spacing * np.linalg.norm(off)))
+        w.append(np.full(good.sum(), np.rint(1e6 * np.linalg.norm(off))))
     r, c, ww = np.concatenate(rows), np.concatenate(cols), np.concatenate(w)
     g = sp.coo_matrix((ww, (r, c)), shape=(len(ids), len(ids))).tocsr()
     return g, ids
@@ -246,8 +289,8 @@ def _rings(path: np.ndarray, params: RouteParams, scale: float) -> np.ndarray:
         j = i + 1
         while j + 1 < len(fine):
             a, b = fine[i], fine[j + 1]
-            if np.linalg.norm(b - a) > longest:
-                break
+            if np.linalg.norm(b - a) > longest * (1 + 1e-9):  # a straight run's chords are whole multiples of
+                break  # the ring spacing, and rounding alone must not decide whether one of them is too long
             inner = path[(s > t[i]) & (s < t[j + 1])]  # the route between the two candidate rings
             u = (b - a) / np.linalg.norm(b - a)
             off = inner - a
@@ -278,20 +321,20 @@ def _free_grid(anchors: np.ndarray, radius: float, obstacles, skin, params: Rout
     cache = obstacles.grid_cache
     grid = hashlib.sha1(np.ascontiguousarray(P).tobytes()).hexdigest()
 
-    def signed(key, surfaces, cap, mask=None):
+    def signed(key, surfaces, cap, mask=None, shared=None):
         key = (key, grid, float(cap))
         if key not in cache:
             while len(cache) >= 8:
                 cache.pop(next(iter(cache)))
-            cache[key] = _signed(_samples(surfaces, lo, hi, h / 2), P, cap, tuple(dims), mask)
+            cache[key] = _signed(_samples(surfaces, lo, hi, h / 2, shared), P, cap, tuple(dims), mask)
         return cache[key]
 
     d_skin, out_skin = signed(("skin", id(skin)), [skin], keep_in + 2 * h)
     in_skin = ~out_skin & (d_skin >= keep_in)
     # the obstacles are measured only where the skin leaves room (on the default foot's tendon grids, about half of
     # the points): the free points are the same, and the distances kept are those of that skin and margin
-    d_obs, out_obs = signed(("obstacles", obstacles.version, id(skin), float(keep_in)), obstacles.meshes.values(),
-                            keep_out + 2 * h, in_skin)
+    d_obs, out_obs = signed(("obstacles", obstacles.version, id(skin), float(keep_in)), list(obstacles.meshes.values()),
+                            keep_out + 2 * h, in_skin, [obstacles.shared.get(n, ()) for n in obstacles.meshes])
     free = out_obs & (d_obs >= keep_out) & in_skin
     if allowed is not None:
         free &= allowed(P)
@@ -309,7 +352,7 @@ def _component_graph(P: np.ndarray, free: np.ndarray, h: float, start: np.ndarra
     if np.linalg.norm(P[fp[i0]] - start) > 4 * h + keep_out:
         raise RouteError(f"{what} lies {np.linalg.norm(P[fp[i0]] - start):.1f} mm from any free soft tissue")
     region = flat == flat[fp[i0]]
-    g, ids = _graph(region.reshape(free.shape), h)
+    g, ids = _graph(region.reshape(free.shape))
     return g, ids, cKDTree(P[ids])
 
 

@@ -555,3 +555,63 @@ def test_samples_in_a_box_are_found_through_their_faces_exactly():
         found += len(every) > 0
     assert found >= 10
     assert len(routing._in_box(samples, np.full(3, 50.0), np.full(3, 60.0))) == 0
+
+
+# ---------------------------------------------------------------- robustness to rounding
+
+def test_faces_that_only_touch_do_not_cross_and_faces_that_pierce_do():
+    """The two triangles of a flat quad share an edge and a plane; a triangle through the quad pierces it. The
+    crossing test must tell them apart however the coordinates round: the same answer after moving the surface by
+    1e-11 mm (VCG alone decided such touching pairs by rounding)."""
+    quad = trimesh.Trimesh([[0, 0, 0], [4, 0, 0], [4, 3, 0], [0, 3, 0]], [[0, 1, 2], [0, 2, 3]], process=False)
+    spike = trimesh.Trimesh([[1, 1, -1], [3, 1, -1], [2, 2, 1.5]], [[0, 1, 2]], process=False)
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        q = trimesh.Trimesh(quad.vertices + rng.normal(scale=1e-11, size=(4, 3)), quad.faces, process=False)
+        assert not intersect._cross_beyond_touching(q, [], np.arange(2)).any()
+        assert intersect._cross_beyond_touching(q, [spike], np.arange(2)).any()
+    assert not intersect.crossing_face_mask(quad, []).any()
+    assert intersect.crossing_face_mask(quad, [spike]).any()
+
+
+def test_a_shortest_route_does_not_depend_on_the_last_bit_of_the_voxel_size():
+    """Many paths on a grid have the same length; the graph's whole-number weights make the one returned depend on
+    the free voxels only (with lengths in mm, which of them won changed with the rounding of the voxel size)."""
+    free = np.ones((9, 9, 3), dtype=bool)
+    free[3:6, 2:7, :] = False  # a block to go around: equally long ways on both sides
+    g, ids = routing._graph(free)
+    P = np.column_stack(np.unravel_index(ids, free.shape)).astype(float)
+    src, dst = int(np.flatnonzero((P == [0, 4, 1]).all(1))[0]), int(np.flatnonzero((P == [8, 4, 1]).all(1))[0])
+    path = routing._leg(g, src, np.array([dst]), P, "the far side", 1.0)
+    for h in (1.25, 1.25 * (1 + 2e-16), 0.7):
+        assert np.array_equal(routing._leg(g, src, np.array([dst]), P * h, "the far side", 1.0), path * h)
+    assert np.isclose(routing._graph(free)[0].data.max(), 1732051) and routing._graph(free)[0].data.min() == 1e6
+
+
+def test_points_shared_by_faces_are_sampled_once_with_the_edge_normal():
+    """Two faces folded along a shared edge (a ridge): each point of the edge is sampled once, with the normalised
+    sum of the two faces' normals, so a point above the ridge is outside whichever sample is nearest."""
+    ridge = trimesh.Trimesh([[0, 0, 0], [4, 0, 0], [2, 2, 1], [2, -2, 1]], [[0, 1, 2], [1, 0, 3]], process=False)
+    ridge = trimesh.Trimesh(ridge.vertices * [1, 1, -1], ridge.faces[:, ::-1], process=False)  # ridge up
+    x, f = routing.levelset.lattice_samples(ridge, 0.5)
+    xm, fm, nm = routing._merge_shared_samples(x, f, ridge.face_normals)
+    on_edge = np.abs(xm[:, 1]) < 1e-12
+    assert len(xm) == len(x) - on_edge.sum()  # each edge point had come twice
+    np.testing.assert_allclose(nm[on_edge], np.tile(ridge.face_normals.sum(0) / np.linalg.norm(
+        ridge.face_normals.sum(0)), (on_edge.sum(), 1)), atol=1e-12)
+    assert np.allclose(np.linalg.norm(nm, axis=1), 1.0)
+
+
+def test_inside_a_bone_under_a_structure_end_face_is_not_free():
+    """A structure's end face is its bone's face turned the other way; routing takes the bone's side there, so a
+    point just inside the bone under the patch is inside, not outside the structure."""
+    bone = trimesh.creation.box(extents=[10, 10, 10])
+    top = np.flatnonzero(bone.face_normals[:, 2] > 0.9)
+    ids, local = np.unique(bone.faces[top], return_inverse=True)
+    patch = bone.vertices[ids]
+    strap = lofts.prism(patch, local.reshape(-1, 3), np.array([0, 0, 1.0]), 2.0)  # on the patch, 2 mm thick
+    assert strap.volume > 0 and np.array_equal(strap.vertices[:len(ids)], patch)
+    P = np.array([[1.0, 1.0, 4.6], [1.0, 1.0, 6.6], [1.0, 1.0, 7.4]])  # in the bone; in the strap; above both
+    samples = routing._samples([bone, strap], P.min(0) - 2, P.max(0) + 2, 0.25, [(), ((0, len(ids)),)])
+    _, outside = routing._signed(samples, P, 3.0)
+    assert outside.tolist() == [False, False, True]
