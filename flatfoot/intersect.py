@@ -12,11 +12,17 @@ def intersecting_faces(a: trimesh.Trimesh, b: trimesh.Trimesh | None = None) -> 
 
     The two surfaces are merged into one mesh (vertices shared only where they coincide exactly) and
     VCG's per-face triangle–triangle intersection test selects every face crossing another one; faces
-    that merely share an edge or a vertex do not count.
+    that merely share an edge or a vertex do not count, nor do faces that only touch (each selected face is confirmed
+    by :func:`_cross_beyond_touching`, as in :func:`crossing_face_mask`).
     """
     ms = _merged([a] if b is None else [a, b])
     ms.compute_selection_by_self_intersections_per_face()
-    return int(ms.current_mesh().selected_face_number())
+    m = ms.current_mesh()
+    flagged = np.flatnonzero(np.asarray(m.face_selection_array(), dtype=bool))
+    if not len(flagged):
+        return 0
+    merged = trimesh.Trimesh(m.vertex_matrix(), m.face_matrix(), process=False)
+    return int(_cross_beyond_touching(merged, [], flagged).sum())
 
 
 def crossing_faces(a: trimesh.Trimesh, others: list[trimesh.Trimesh]) -> int:
