@@ -402,10 +402,11 @@ def test_phantom_structures_are_clean_and_attached_to_exactly_their_bones(phanto
     # every failure names its structure and says why
     assert all(name in reason for name, reason in ct.summary["failed"].items())
     # a strap is its sheet moved along its side direction by at most its table thickness, or half of it where it
-    # was placed only as a half-thickness strap (the phantom has one, so both kinds are checked)
+    # was placed only as a half-thickness strap (since the rounding fixes of chapter 2 the phantom has none: the
+    # default foot's book run has one, the tibionavicular)
     table = anatomy.ligaments().set_index("ligament")
     thinned = ct.summary["thinned"]
-    assert ct.summary["n_thinned"] == len(thinned) >= 1
+    assert ct.summary["n_thinned"] == len(thinned)
     assert all(name in why and name not in ct.summary["failed"] for name, why in thinned.items())
     for s in ct.structures.values():
         if s.kind == "ligament" and s.shape == "strap":

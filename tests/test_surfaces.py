@@ -184,9 +184,11 @@ def test_carving_opens_an_exact_gap_without_touching_the_rest():
     from flatfoot import intersect
     from flatfoot.repair import self_intersecting_faces
 
-    own = len(self_intersecting_faces(a2)) + len(self_intersecting_faces(b2))
+    own = intersect.intersecting_faces(a2) + intersect.intersecting_faces(b2)
     assert intersect.intersecting_faces(a2, b2) == own  # nothing of a crosses b
-    # what VCG flags within one surface are slivers of the boolean's seam (simplification removes them)
+    # what VCG flags within one surface are slivers of the boolean's seam (simplification removes them); they only
+    # touch, so the confirmed count is 0
+    assert own == 0 and len(self_intersecting_faces(a2)) + len(self_intersecting_faces(b2)) > 0
     for m in (a2, b2):
         assert (m.area_faces[self_intersecting_faces(m)] < 1e-3).all()
     # each sphere lost a cap of height ≈ (1 + 1.2) / 2 = 1.1 mm: V = π h² (3r − h) / 3
