@@ -30,6 +30,13 @@ export FLATFOOT_DATA := $(DATA)
 export VTK_DEFAULT_OPENGL_WINDOW := vtkEGLRenderWindow
 export PYVISTA_OFF_SCREEN := true
 export PYVISTA_JUPYTER_BACKEND := static
+# The same numerical kernels on every x86-64 processor with AVX2 (flatfoot/reproducibility.py): NumPy's AVX-512
+# functions and OpenBLAS's AVX-512 kernels differ in the last bit, and chapter 2 turns such bits into other ligaments.
+ifeq ($(shell uname -m)$(shell grep -qw avx2 /proc/cpuinfo 2>/dev/null && echo +avx2),x86_64+avx2)
+export NPY_DISABLE_CPU_FEATURES ?= X86_V4 AVX512_ICL AVX512_SPR
+export OPENBLAS_CORETYPE ?= Haswell
+export MKL_CBWR ?= AVX2
+endif
 
 PATIENT_NAME := $(notdir $(abspath $(PATIENT)))
 RUN      := build/executed/$(PROFILE)/$(PATIENT_NAME)
@@ -42,12 +49,13 @@ EXECUTED := $(patsubst notebooks/%,$(RUN)/%,$(NOTEBOOKS))
 SOURCES  := $(wildcard flatfoot/*.py) $(shell find data -type f 2>/dev/null) pyproject.toml
 PHANTOM  := build/patients/phantom
 
-.PHONY: help env book execute test bench lock clean phantom data-check FORCE
+.PHONY: help env book execute test bench kernels lock clean phantom data-check FORCE
 
 help:
 	@echo "make book   [PATIENT=folder] [PROFILE=paper|ci] [DATA=dir]  execute the notebooks, build book/_build/html"
 	@echo "make test                                                    run the test suite (includes notebook smoke runs)"
 	@echo "make bench                                                   print the benchmark table"
+	@echo "make kernels                                                 show the numerical kernels make pins (same bits)"
 	@echo "make phantom                                                 write the synthetic phantom patient to $(PHANTOM)"
 	@echo "make lock                                                    re-resolve requirements.in into environment.lock"
 	@echo "make clean                                                   remove build outputs (keeps .venv)"
@@ -124,6 +132,9 @@ test: $(ENV) $(KERNEL)
 
 bench: $(ENV)
 	$(PY) -m flatfoot.cli bench --profile $(PROFILE)
+
+kernels: | $(ENV)
+	@$(PY) -m flatfoot.cli kernels
 
 clean:
 	rm -rf build book/_build book/executed

@@ -122,6 +122,14 @@ def _bench(args) -> int:
     return bench_main(args.profile)
 
 
+def _kernels(args) -> int:
+    from . import reproducibility  # noqa: PLC0415
+
+    fp = reproducibility.fingerprint()
+    print(json.dumps({**fp, "pinned": reproducibility.pinned(fp)}, indent=1))
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="flatfoot", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -150,6 +158,8 @@ def main(argv: list[str] | None = None) -> int:
     p = sub.add_parser("bench", help="print the benchmark table")
     p.add_argument("--profile", default="paper")
     p.set_defaults(run=_bench)
+    p = sub.add_parser("kernels", help="print the numerical kernels in force and whether they are make's pinned ones")
+    p.set_defaults(run=_kernels)
     args = parser.parse_args(argv)
     try:
         return args.run(args)

@@ -20,7 +20,8 @@ from conftest import make
 NOTEBOOKS = sorted(p.stem for p in (paths.ROOT / "notebooks").glob("[0-9][0-9]_*.ipynb"))
 #: The summary.json keys each chapter must write (named in the issues; keep them stable).
 SUMMARY_KEYS = {
-    "00_patient": {"n_bones", "n_surfaces", "all_inputs_watertight", "foot_length_mm", "body_mass_kg"},
+    "00_patient": {"n_bones", "n_surfaces", "all_inputs_watertight", "foot_length_mm", "body_mass_kg",
+                   "kernels_pinned", "numpy_dispatch", "blas_cores"},
     "01_surface_meshes": {"n_bone_segments", "surface_nodes_before", "surface_nodes_after", "all_watertight",
                           "min_bone_gap_mm", "min_skin_clearance_mm", "max_hausdorff_mm", "max_volume_change_pct",
                           "envelope_generated"},
@@ -105,6 +106,7 @@ def test_notebooks_run_on_ci_profile(patient, patient_id):
     assert (root / sp["sweep_table"]).read_text().count("\n") == 1 + len(ran)
     s = summary(patient_id, "00_patient")
     assert s["n_bones"] == 28 and s["n_surfaces"] == 29
+    assert s["kernels_pinned"] is True, s  # make's kernel pins reach the notebooks' kernel
     if patient_id == "phantom":
         assert s["body_mass_kg"] == 70.0 and s["all_inputs_watertight"] is True
     else:
