@@ -190,6 +190,30 @@ def test_a_dorsal_strap_across_a_joint_is_closed_clean_and_shares_its_end_faces_
     assert np.isclose(top[:, 2].max(), 5.0 + p.clearance_mm + 2.0, atol=1e-6) or np.isclose(top[:, 2].max(), 7.0)
 
 
+def test_under_thin_skin_a_strap_that_fails_at_its_thickness_fits_at_half_of_it():
+    """The thinned pass's premise: with 3.7 mm of tissue over the blocks, a 2 mm strap needs 2 + 2 × 0.6 mm free
+    above its patches plus 1 mm kept from the skin (4.2 mm) and finds no face; at 1 mm it needs 3.2 mm and fits,
+    clean, 1 mm thick and at least 1 mm under the skin."""
+    bones = {k: trimesh.Trimesh(*v) for k, v in _two_blocks().items()}
+    skin = trimesh.creation.box(extents=[80, 50, 40])
+    skin.apply_translation([0, 0, 5.0 + 3.7 - 20.0])  # the skin's top 3.7 mm above the blocks' tops (z = 5)
+    axes = frame.FootAxes(np.zeros(3), np.array([0.0, 0, 1]), np.array([1.0, 0, 0]), np.array([0.0, 1, 0]))
+    p = connective.ConnectiveParams()
+    placer = connective._Placer(bones, skin, axes, attachments.Obstacles(bones), p, 1.0)
+    row = pd.Series({"ligament": "thin_skin_strap", "bone_a": "a", "bone_b": "b", "side": "dorsal", "toward": "",
+                     "width_mm": "6", "thickness_mm": "2"})
+    with pytest.raises(connective.ConnectiveError, match=r"no free dorsal face on a \(3\.2 mm of soft tissue"):
+        connective._ligament(row, placer)
+    half = p.min_thickness_fraction * 2.0
+    thin = row.copy()
+    thin["thickness_mm"] = f"{half:g}"
+    s = connective._ligament(thin, placer)
+    assert placer.problems(s)[0] == 0 and s.mesh.is_watertight
+    top = s.mesh.vertices[:, 2].max()
+    assert 5.0 + half - 1e-9 <= top <= 5.0 + p.clearance_mm + half + 1e-6  # 1 mm thick, raised by ≤ the clearance
+    assert 5.0 + 3.7 - top >= p.skin_clearance_mm
+
+
 def _bar_strap(**params):
     """A strap from (-5.5, 0, 5) on block a to (5.5, 0, 5) on block b, over a bar lying across the joint (z 4.8 to
     5.8), built with terrain samples too sparse to see the bar (50 mm apart)."""
