@@ -152,9 +152,6 @@ def mesh_level_row(mesh, tendons: dict, body_weight_N: float, axes_long: np.ndar
 def _saved_level_rows(levels: list[tuple[str, str, float]], tendons, body_weight_N, axes_long, up, params,
                       sensor_pitch_mm) -> list[dict]:
     """:func:`mesh_level_row` of each saved mesh folder of ``levels`` (label, folder, meshing time in s)."""
-    from threadpoolctl import threadpool_limits  # noqa: PLC0415
-
-    threadpool_limits(1)  # one core for this process; the other is the sensitivity study's
     rows = []
     for label, folder, mesh_s in levels:
         t0 = time.perf_counter()
