@@ -10,16 +10,13 @@ from __future__ import annotations
 
 import dataclasses
 import sys
-import time
-from concurrent.futures import Future, ProcessPoolExecutor
-from multiprocessing import get_context
 from pathlib import Path
 from typing import Callable
 
 import numpy as np
 import pandas as pd
 
-from . import paths, standing, volume_io
+from . import paths
 from .standing import StandingParams
 
 #: The figures every study reports, in this order.
@@ -134,52 +131,6 @@ def settle_time(t_s: np.ndarray, contact_N: np.ndarray, weight_N: float, tol: fl
         return float(t_s[0])
     last = int(np.flatnonzero(bad)[-1])
     return float(t_s[last + 1]) if last + 1 < len(t_s) else float("nan")
-
-
-def mesh_level_row(mesh, tendons: dict, body_weight_N: float, axes_long: np.ndarray, up: np.ndarray,
-                   params: StandingParams, partial=None, sensor_pitch_mm: float = 5.0,
-                   mesh_s: float = float("nan")) -> dict:
-    """One row of the mesh convergence study: the static equilibrium of ``mesh`` (:func:`standing.run`) with its
-    node and tet counts, its mean element size h = (volume / tets)^(1/3) in mm and the time its meshing took."""
-    r = standing.run(mesh, tendons, body_weight_N, axes_long, up, params, partial, static=True,
-                     sensor_pitch_mm=sensor_pitch_mm)
-    x = mesh.nodes_mm[mesh.tets]
-    vol = float(np.abs(np.linalg.det(x[:, 1:] - x[:, :1])).sum() / 6)
-    return {"nodes": len(mesh.nodes_mm), "tets": len(mesh.tets), "h_mm": (vol / len(mesh.tets)) ** (1 / 3),
-            "mesh_s": mesh_s, **{k: r[k] for k in METRICS}, "run_time_s": r["run_time_s"]}
-
-
-def _saved_level_rows(levels: list[tuple[str, str, float]], tendons, body_weight_N, axes_long, up, params,
-                      sensor_pitch_mm) -> list[dict]:
-    """:func:`mesh_level_row` of each saved mesh folder of ``levels`` (label, folder, meshing time in s)."""
-    rows = []
-    for label, folder, mesh_s in levels:
-        t0 = time.perf_counter()
-        row = mesh_level_row(volume_io.load(folder), tendons, body_weight_N, axes_long, up, params, None,
-                             sensor_pitch_mm, mesh_s)
-        rows.append({"level": label, **row})
-        print(f"  convergence: level {label}, {rows[-1]['nodes']:,} nodes, {time.perf_counter() - t0:.1f} s",
-              file=sys.stderr, flush=True)
-    return rows
-
-
-def saved_levels(levels: list[tuple[str, str, float]], tendons: dict, body_weight_N: float, axes_long: np.ndarray,
-                 up: np.ndarray, params: StandingParams, sensor_pitch_mm: float = 5.0,
-                 background: bool = True) -> Future:
-    """The convergence rows of the saved finer meshes ``levels`` (label, mesh folder, meshing time in s), as a
-    future of the list of rows. ``background``: in a second process, so that a study run meanwhile in this one
-    (the sensitivity study of chapter 6) uses the other core; otherwise here and now."""
-    levels = [(str(label), str(folder), float(mesh_s)) for label, folder, mesh_s in levels]
-    args = (levels, tendons, body_weight_N, np.asarray(axes_long, float), np.asarray(up, float), params,
-            sensor_pitch_mm)
-    if not background or not levels:
-        done: Future = Future()
-        done.set_result(_saved_level_rows(*args))
-        return done
-    pool = ProcessPoolExecutor(1, mp_context=get_context("spawn"))
-    job = pool.submit(_saved_level_rows, *args)
-    pool.shutdown(wait=False)  # the worker finishes the job; the future holds its rows (or its error)
-    return job
 
 
 def convergence_rate(h: np.ndarray, values: np.ndarray) -> dict:

@@ -207,22 +207,3 @@ def test_a_static_model_without_inertia_gives_the_full_models_equilibrium_and_ca
     assert np.abs(a.contact_f - b.contact_f).max() < 1e-9 * a.contact_f.max()
     with pytest.raises(ValueError, match="static model"):
         integrate.simulate(bare.model, 1e-3, 0.01, progress=False)
-
-
-def test_a_saved_mesh_level_solved_in_a_second_process_gives_the_row_of_this_one(block_foot, tmp_path):
-    from flatfoot import validation, volume_io  # noqa: PLC0415
-
-    mesh, tendons = block_foot
-    up, long = np.array([0, 0, 1.0]), np.array([1.0, 0, 0])
-    base = standing.StandingParams()
-    volume_io.save(mesh, tmp_path / "level", paraview=False)
-    here = validation.mesh_level_row(mesh, tendons, 40.0, long, up, base, mesh_s=1.5)
-    assert here["h_mm"] == pytest.approx((40.0 ** 3 / len(mesh.tets)) ** (1 / 3), rel=1e-9)  # the cube's volume
-    assert here["nodes"] == len(mesh.nodes_mm) and here["mesh_s"] == 1.5 and here["peak_pressure_kPa"] > 0
-    job = validation.saved_levels([("saved", tmp_path / "level", 1.5)], tendons, 40.0, long, up, base)
-    (there,) = job.result(timeout=300)
-    assert there.pop("level") == "saved" and set(there) == set(here)
-    for k in validation.METRICS + ("nodes", "tets", "h_mm"):
-        assert there[k] == pytest.approx(here[k], rel=1e-12, abs=1e-12), k
-    with pytest.raises(FileNotFoundError):  # a missing folder fails in the worker and reaches the caller
-        validation.saved_levels([("gone", tmp_path / "nowhere", 0.0)], tendons, 40.0, long, up, base).result(300)
