@@ -167,7 +167,12 @@ def machine_rows() -> list[tuple[str, str, str]]:
         t0 = time.perf_counter()
         a @ a
         best = min(best, time.perf_counter() - t0)
+    from . import reproducibility  # noqa: PLC0415
+
+    k = reproducibility.fingerprint()
     return [("machine: CPU", model, ""),
+            ("machine: numerical kernels (NumPy / BLAS / MKL)", f"{k['numpy_dispatch']} / {k['blas_cores']} / "
+             f"{k['mkl_cbwr']}", "pinned" if reproducibility.pinned(k) else "not pinned: figures may differ"),
             ("machine: pure-Python loop, 2·10⁶ additions (s)", f"{loop_s:.3f}", ""),
             ("machine: numpy dgemm 2000³ (GFLOP/s)", f"{2 * 2000 ** 3 / best / 1e9:.0f}", "")]
 
