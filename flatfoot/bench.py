@@ -151,9 +151,9 @@ def machine_rows() -> list[tuple[str, str, str]]:
     on a Sapphire-Rapids Xeon reaching 123 GFLOP/s in numpy's dgemm on 2 threads, at 4000³)."""
     import platform  # noqa: PLC0415
 
-    cpuinfo = Path("/proc/cpuinfo")
-    names = [line.split(":", 1)[1].strip() for line in cpuinfo.read_text().splitlines()
-             if line.startswith("model name")] if cpuinfo.is_file() else []
+    from . import reproducibility  # noqa: PLC0415
+
+    names = reproducibility.cpu_models()
     model = f"{names[0]} × {len(names)}" if names else (platform.processor() or "unknown")
     t0 = time.perf_counter()
     total = 0
@@ -167,8 +167,6 @@ def machine_rows() -> list[tuple[str, str, str]]:
         t0 = time.perf_counter()
         a @ a
         best = min(best, time.perf_counter() - t0)
-    from . import reproducibility  # noqa: PLC0415
-
     k = reproducibility.fingerprint()
     return [("machine: CPU", model, ""),
             ("machine: numerical kernels (NumPy / BLAS / MKL)", f"{k['numpy_dispatch']} / {k['blas_cores']} / "

@@ -51,12 +51,15 @@ def pinned(fp: dict[str, str] | None = None) -> bool:
             and fp["mkl_cbwr"] == "AVX2")
 
 
-def _cpu_model() -> str:
+def cpu_models() -> list[str]:
+    """The model name of each logical processor (``/proc/cpuinfo``; empty where there is none)."""
     try:
         with open("/proc/cpuinfo", encoding="utf-8") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
+            return [line.split(":", 1)[1].strip() for line in f if line.startswith("model name")]
     except OSError:
-        pass
-    return platform.processor() or "unknown"
+        return []
+
+
+def _cpu_model() -> str:
+    names = cpu_models()
+    return names[0] if names else (platform.processor() or "unknown")
