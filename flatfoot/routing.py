@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import hashlib
 from dataclasses import dataclass, replace
+from typing import NamedTuple
 
 import numpy as np
 import scipy.sparse as sp
@@ -40,11 +41,23 @@ class RouteParams:
     smoothing_passes: int = 8
 
 
-def _mesh_samples(mesh, step):
-    """Samples every ``step`` on the mesh with their face normals, and its vertices with their normals; then, to find
-    the samples in a box quickly, the samples' order by face (with each face's first position in it) and each face's
-    bounding box. Kept in trimesh's cache of the mesh (valid while its geometry is), so that every route of one build
-    samples each surface once; not in ``mesh.metadata``, which trimesh deep-copies into every concatenation."""
+class _MeshSamples(NamedTuple):
+    """A surface's routing samples (:func:`_mesh_samples`), with what finds those in a box quickly."""
+
+    x: np.ndarray  #: samples every ``step`` on the surface, shared edge points once
+    normals: np.ndarray  #: their normals (an edge's pseudonormal where faces share the point)
+    by_face: np.ndarray  #: the samples' order by face
+    first: np.ndarray  #: each face's first position in that order (and the total at the end)
+    f_lo: np.ndarray  #: each face's bounding box, low corner
+    f_hi: np.ndarray  #: and high corner
+    face: np.ndarray  #: the face each sample is kept with
+
+
+def _mesh_samples(mesh, step) -> _MeshSamples:
+    """Samples every ``step`` on the mesh with their normals; then, to find the samples in a box quickly, the
+    samples' order by face (with each face's first position in it) and each face's bounding box. Kept in trimesh's
+    cache of the mesh (valid while its geometry is), so that every route of one build samples each surface once;
+    not in ``mesh.metadata``, which trimesh deep-copies into every concatenation."""
     key = ("flatfoot_route_samples", round(float(step), 9))
     got = mesh._cache[key]
     if got is None:
@@ -53,8 +66,7 @@ def _mesh_samples(mesh, step):
         by_face = np.argsort(f, kind="stable")
         first = np.searchsorted(f[by_face], np.arange(len(mesh.faces) + 1))
         tri = mesh.triangles
-        got = (x, normals, np.asarray(mesh.vertices), np.asarray(mesh.vertex_normals), by_face, first,
-               tri.min(axis=1), tri.max(axis=1), f)
+        got = _MeshSamples(x, normals, by_face, first, tri.min(axis=1), tri.max(axis=1), f)
         mesh._cache[key] = got
     return got
 
@@ -86,7 +98,7 @@ def _merge_shared_samples(x: np.ndarray, f: np.ndarray, face_normals: np.ndarray
 def _in_box(samples, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     """Indices, in order, of the samples (from :func:`_mesh_samples`) inside the box [lo, hi]. A sample lies in its
     face's bounding box, so only the samples of faces whose bounding box meets the box are tested."""
-    x, _, _, _, by_face, first, f_lo, f_hi, _ = samples
+    x, by_face, first, f_lo, f_hi = samples.x, samples.by_face, samples.first, samples.f_lo, samples.f_hi
     faces = np.flatnonzero(np.all((f_hi >= lo) & (f_lo <= hi), axis=1))
     counts = first[faces + 1] - first[faces]
     if not counts.sum():
@@ -118,12 +130,11 @@ def _samples(meshes, lo, hi, step, shared=None):
         if not box_meets(m, lo, hi):  # far surfaces give their vertices only: no need to sample them at this step
             continue
         samples = _mesh_samples(m, step)
-        x, xn = samples[:2]
         keep = _in_box(samples, lo - 2 * step, hi + 2 * step)
         if on_bone.any():
-            keep = keep[~on_bone[m.faces[samples[8][keep]]].all(axis=1)]
-        pts.append(x[keep])
-        nrm.append(xn[keep])
+            keep = keep[~on_bone[m.faces[samples.face[keep]]].all(axis=1)]
+        pts.append(samples.x[keep])
+        nrm.append(samples.normals[keep])
     if not vx:
         return None
     fine = np.vstack(pts) if pts else np.zeros((0, 3))
