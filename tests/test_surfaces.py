@@ -291,5 +291,6 @@ def test_restore_dropped_vertices_splits_the_spanning_triangle():
     uv = np.array([[0.0, 0], [1, 0], [2, 0], [2, 1], [0, 1]])  # vertex 1 lies on the edge 0–2
     tri = lofts._restore_dropped_vertices(np.array([[0, 2, 3], [0, 3, 4]]), uv)
     assert len(tri) == 3 and set(tri.ravel()) == set(range(5))
-    area = sum(abs(np.cross(uv[b] - uv[a], uv[c] - uv[a])) / 2 for a, b, c in tri)
+    u, v = uv[tri[:, 1]] - uv[tri[:, 0]], uv[tri[:, 2]] - uv[tri[:, 0]]
+    area = np.sum(np.abs(u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0])) / 2  # 2-D cross products, by hand
     assert area == pytest.approx(2.0)
