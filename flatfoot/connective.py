@@ -464,6 +464,8 @@ def _ligament(row, placer: _Placer, shape: str = "strap") -> Structure:
         pairs = [(int(ca[i]), int(cb[j])) for i, j in
                  attachments.ranked_pairs(xa[ca], xb[cb], toward, p.nearest_slack_mm * scale, p.attempts, sep,
                                           p.min_patch_separation_mm * scale)]
+        if not plug_shape:
+            pairs = _within_length(name, row.side, a, b, pairs, xa, xb, float(row.length_max_mm) * scale)
 
     def attempt(va, vb):
         def make():
@@ -481,6 +483,20 @@ def _ligament(row, placer: _Placer, shape: str = "strap") -> Structure:
         return make
 
     return placer.first_clean(name, [attempt(va, vb) for va, vb in pairs])
+
+
+def _within_length(name: str, side: str, a: str, b: str, pairs: list[tuple[int, int]], xa: np.ndarray,
+                   xb: np.ndarray, max_mm: float) -> list[tuple[int, int]]:
+    """The attachment pairs no farther apart than the table's length bound: a structure is at least as long as
+    the straight line between its two attachment vertices, so a pair farther apart could only give a structure
+    out of bounds. Raises, naming the nearest pair's distance, where none is left."""
+    if not pairs or not np.isfinite(max_mm):
+        return pairs
+    gap = np.array([np.linalg.norm(xa[i] - xb[j]) for i, j in pairs])
+    if (gap > max_mm).all():
+        raise ConnectiveError(f"{name}: no pair of free {side} faces on {a} and {b} within its length bound of "
+                              f"{max_mm:.0f} mm (the nearest of {len(pairs)} pairs lie {gap.min():.0f} mm apart)")
+    return [ij for ij, g in zip(pairs, gap) if g <= max_mm]
 
 
 def _fascia(row, placer: _Placer, shape: str = "strap") -> Structure:
