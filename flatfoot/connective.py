@@ -495,7 +495,7 @@ def _within_length(name: str, side: str, a: str, b: str, pairs: list[tuple[int, 
     gap = np.array([np.linalg.norm(xa[i] - xb[j]) for i, j in pairs])
     if (gap > max_mm).all():
         raise ConnectiveError(f"{name}: no pair of free {side} faces on {a} and {b} within its length bound of "
-                              f"{max_mm:.0f} mm (the nearest of {len(pairs)} pairs lie {gap.min():.0f} mm apart)")
+                              f"{max_mm:.1f} mm (the nearest of {len(pairs)} pairs lie {gap.min():.1f} mm apart)")
     return [ij for ij, g in zip(pairs, gap) if g <= max_mm]
 
 

@@ -202,8 +202,8 @@ def test_a_strap_is_not_tried_between_attachments_farther_apart_than_its_length_
     row = pd.Series({"ligament": "short_strap", "bone_a": "a", "bone_b": "b", "side": "dorsal", "toward": "",
                      "width_mm": "6", "thickness_mm": "2", "length_min_mm": "1", "length_max_mm": "6"})
     with pytest.raises(connective.ConnectiveError,
-                       match=r"short_strap: no pair of free dorsal faces on a and b within its length bound of 6 mm "
-                             r"\(the nearest of \d+ pairs lie (8|9) mm apart\)"):
+                       match=r"short_strap: no pair of free dorsal faces on a and b within its length bound of 6\.0 "
+                             r"mm \(the nearest of \d+ pairs lie (8|9)\.\d mm apart\)"):
         connective._ligament(row, placer)
     row["length_max_mm"] = "30"
     s = connective._ligament(row, placer)
