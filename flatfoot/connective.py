@@ -487,9 +487,10 @@ def _ligament(row, placer: _Placer, shape: str = "strap") -> Structure:
 
 def _within_length(name: str, side: str, a: str, b: str, pairs: list[tuple[int, int]], xa: np.ndarray,
                    xb: np.ndarray, max_mm: float) -> list[tuple[int, int]]:
-    """The attachment pairs no farther apart than the table's length bound: a structure is at least as long as
-    the straight line between its two attachment vertices, so a pair farther apart could only give a structure
-    out of bounds. Raises, naming the nearest pair's distance, where none is left."""
+    """The attachment pairs no farther apart than the table's length bound. A strap runs from patch to patch, and
+    its patches grow away from each other from these two vertices (but for the ring of faces around each), so it
+    is no shorter than the straight line between them: a pair farther apart could only give a strap out of bounds.
+    Raises, naming the nearest pair's distance, where none is left."""
     if not pairs or not np.isfinite(max_mm):
         return pairs
     gap = np.array([np.linalg.norm(xa[i] - xb[j]) for i, j in pairs])
