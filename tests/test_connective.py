@@ -445,6 +445,12 @@ def test_phantom_structures_are_clean_and_attached_to_exactly_their_bones(phanto
             assert s.end_direction @ normal > 0.99
     # every failure names its structure and says why
     assert all(name in reason for name, reason in ct.summary["failed"].items())
+    # every ligament and fascia band within the plausible length bounds of its table row (scaled with the foot)
+    bounds = pd.concat([anatomy.ligaments().set_index("ligament"), anatomy.fascia().set_index("band")])
+    for s in ct.structures.values():
+        if s.kind != "tendon":
+            lo, hi = (float(bounds.loc[s.name, k]) * ct.scale for k in ("length_min_mm", "length_max_mm"))
+            assert lo <= s.length_mm <= hi, (s.name, s.length_mm, lo, hi)
     # a strap is its sheet moved along its side direction by at most its table thickness, or half of it where it
     # was placed only as a half-thickness strap (since the rounding fixes of chapter 2 the phantom has none: the
     # default foot's book run has one, the tibionavicular)
