@@ -464,6 +464,8 @@ def _ligament(row, placer: _Placer, shape: str = "strap") -> Structure:
         pairs = [(int(ca[i]), int(cb[j])) for i, j in
                  attachments.ranked_pairs(xa[ca], xb[cb], toward, p.nearest_slack_mm * scale, p.attempts, sep,
                                           p.min_patch_separation_mm * scale)]
+        if not plug_shape:
+            pairs = _within_length(name, row.side, a, b, pairs, xa, xb, float(row.length_max_mm) * scale)
 
     def attempt(va, vb):
         def make():
@@ -473,14 +475,37 @@ def _ligament(row, placer: _Placer, shape: str = "strap") -> Structure:
             else:
                 mesh, line, ranges, crossings = strap(placer.bones, pa, pb, n, t, placer.obstacles,
                                                       placer.skin_obstacle, p, scale)
+            length = _within_bound(_polyline_length(line), float(row.length_max_mm) * scale)
             mesh = _orient(mesh)
             if mesh is None:
                 return None
             return Structure(name, "ligament", "plug" if plug_shape else "strap", (a, b), [pa, pb], mesh,
-                             _polyline_length(line), line, ranges, crossings=crossings)
+                             length, line, ranges, crossings=crossings)
         return make
 
     return placer.first_clean(name, [attempt(va, vb) for va, vb in pairs])
+
+
+def _within_length(name: str, side: str, a: str, b: str, pairs: list[tuple[int, int]], xa: np.ndarray,
+                   xb: np.ndarray, max_mm: float) -> list[tuple[int, int]]:
+    """The attachment pairs no farther apart than the table's length bound. A strap runs from patch to patch, and
+    its patches grow away from each other from these two vertices (but for the ring of faces around each), so it
+    is no shorter than the straight line between them: a pair farther apart could only give a strap out of bounds.
+    Raises, naming the nearest pair's distance, where none is left."""
+    if not pairs or not np.isfinite(max_mm):
+        return pairs
+    gap = np.array([np.linalg.norm(xa[i] - xb[j]) for i, j in pairs])
+    if (gap > max_mm).all():
+        raise ConnectiveError(f"{name}: no pair of free {side} faces on {a} and {b} within its length bound of "
+                              f"{max_mm:.1f} mm (the nearest of {len(pairs)} pairs lie {gap.min():.1f} mm apart)")
+    return [ij for ij, g in zip(pairs, gap) if g <= max_mm]
+
+
+def _within_bound(length: float, max_mm: float) -> float:
+    """A structure's length (mm), refused (ValueError: the attempt is not clean) where it exceeds its table bound."""
+    if np.isfinite(max_mm) and length > max_mm:
+        raise ValueError(f"would run {length:.0f} mm, over its length bound of {max_mm:.0f} mm")
+    return length
 
 
 def _fascia(row, placer: _Placer, shape: str = "strap") -> Structure:
@@ -516,9 +541,10 @@ def _fascia(row, placer: _Placer, shape: str = "strap") -> Structure:
             pb = placer.patch(b, vb, cb, float(row.width_mm), xa[va])
             mesh, line, ranges, crossings = strap(placer.bones, pa, pb, n, t, placer.obstacles, placer.skin_obstacle,
                                                   sheet_p, scale)
+            length = _within_bound(_polyline_length(line), float(row.length_max_mm) * scale)
             mesh = _orient(mesh)
             return None if mesh is None else Structure(name, "fascia", "strap", (a, b), [pa, pb], mesh,
-                                                       _polyline_length(line), line, ranges, crossings=crossings)
+                                                       length, line, ranges, crossings=crossings)
         return make
 
     return placer.first_clean(name, [attempt(int(oa[i]), int(ob[j])) for i, j in pairs[:p.attempts]])
@@ -562,10 +588,7 @@ def _band_attempts(name, kind, a, b, n, width, thickness, toward, placer: _Place
                 except routing.RouteError as exc:
                     raise ValueError(str(exc)) from exc
                 mesh, line, ranges, _ = tube(ma, pa, path, r, n, p.tendon.ring_vertices, (mb, pb, n))
-                length = _polyline_length(line)
-                if np.isfinite(max_length_mm) and length > max_length_mm * scale:
-                    raise ValueError(f"would run {length:.0f} mm, over its length bound of "
-                                     f"{max_length_mm * scale:.0f} mm")
+                length = _within_bound(_polyline_length(line), max_length_mm * scale)
                 mesh = _orient(mesh)
                 return None if mesh is None else Structure(name, kind, "band", (a, b), [pa, pb], mesh, length, line,
                                                            ranges)

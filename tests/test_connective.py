@@ -173,7 +173,7 @@ def test_a_dorsal_strap_across_a_joint_is_closed_clean_and_shares_its_end_faces_
     obstacles = attachments.Obstacles(bones)
     placer = connective._Placer(bones, skin, axes, obstacles, p, 1.0)
     row = pd.Series({"ligament": "test_strap", "bone_a": "a", "bone_b": "b", "side": "dorsal", "toward": "",
-                     "width_mm": "6", "thickness_mm": "2"})
+                     "width_mm": "6", "thickness_mm": "2", "length_min_mm": "1", "length_max_mm": "30"})
     s = connective._ligament(row, placer)
     assert s.mesh.is_watertight and s.mesh.volume > 0
     assert placer.problems(s)[0] == 0
@@ -190,6 +190,26 @@ def test_a_dorsal_strap_across_a_joint_is_closed_clean_and_shares_its_end_faces_
     assert np.isclose(top[:, 2].max(), 5.0 + p.clearance_mm + 2.0, atol=1e-6) or np.isclose(top[:, 2].max(), 7.0)
 
 
+def test_a_strap_is_not_tried_between_attachments_farther_apart_than_its_length_bound():
+    """The closest free dorsal vertices of the two blocks lie at least the patch separation (8 mm) apart, so a
+    ligament whose table bound is 6 mm can only be out of bounds: it is refused naming the bound and the distance,
+    and with a bound of 30 mm it is placed (no longer than that)."""
+    bones = {k: trimesh.Trimesh(*v) for k, v in _two_blocks().items()}
+    axes = frame.FootAxes(np.zeros(3), np.array([0.0, 0, 1]), np.array([1.0, 0, 0]), np.array([0.0, 1, 0]))
+    p = connective.ConnectiveParams()
+    placer = connective._Placer(bones, trimesh.creation.box(extents=[80, 50, 50]), axes,
+                                attachments.Obstacles(bones), p, 1.0)
+    row = pd.Series({"ligament": "short_strap", "bone_a": "a", "bone_b": "b", "side": "dorsal", "toward": "",
+                     "width_mm": "6", "thickness_mm": "2", "length_min_mm": "1", "length_max_mm": "6"})
+    with pytest.raises(connective.ConnectiveError,
+                       match=r"short_strap: no pair of free dorsal faces on a and b within its length bound of 6\.0 "
+                             r"mm \(the nearest of \d+ pairs lie (8|9)\.\d mm apart\)"):
+        connective._ligament(row, placer)
+    row["length_max_mm"] = "30"
+    s = connective._ligament(row, placer)
+    assert placer.problems(s)[0] == 0 and p.min_patch_separation_mm <= s.length_mm <= 30.0
+
+
 def test_under_thin_skin_a_strap_that_fails_at_its_thickness_fits_at_half_of_it():
     """The thinned pass's premise: with 3.7 mm of tissue over the blocks, a 2 mm strap needs 2 + 2 × 0.6 mm free
     above its patches plus 1 mm kept from the skin (4.2 mm) and finds no face; at 1 mm it needs 3.2 mm and fits,
@@ -201,7 +221,7 @@ def test_under_thin_skin_a_strap_that_fails_at_its_thickness_fits_at_half_of_it(
     p = connective.ConnectiveParams()
     placer = connective._Placer(bones, skin, axes, attachments.Obstacles(bones), p, 1.0)
     row = pd.Series({"ligament": "thin_skin_strap", "bone_a": "a", "bone_b": "b", "side": "dorsal", "toward": "",
-                     "width_mm": "6", "thickness_mm": "2"})
+                     "width_mm": "6", "thickness_mm": "2", "length_min_mm": "1", "length_max_mm": "30"})
     with pytest.raises(connective.ConnectiveError, match=r"no free dorsal face on a \(3\.2 mm of soft tissue"):
         connective._ligament(row, placer)
     half = p.min_thickness_fraction * 2.0
@@ -312,7 +332,7 @@ def test_an_explicit_attachment_pins_that_end_and_the_other_end_follows():
     placer = connective._Placer(bones, skin, axes, attachments.Obstacles(bones), connective.ConnectiveParams(), 1.0,
                                 overrides)
     row = pd.Series({"ligament": "pinned", "bone_a": "a", "bone_b": "b", "side": "dorsal", "toward": "",
-                     "width_mm": "6", "thickness_mm": "2"})
+                     "width_mm": "6", "thickness_mm": "2", "length_min_mm": "1", "length_max_mm": "30"})
     n = np.array([0.0, 0, 1])
     ca, cb = placer.candidates("a", n, 3.2), placer.candidates("b", n, 3.2)
     va, vb = placer.override_pair("pinned", "a", "b", ca, cb)
@@ -425,6 +445,12 @@ def test_phantom_structures_are_clean_and_attached_to_exactly_their_bones(phanto
             assert s.end_direction @ normal > 0.99
     # every failure names its structure and says why
     assert all(name in reason for name, reason in ct.summary["failed"].items())
+    # every ligament and fascia band within the plausible length bounds of its table row (scaled with the foot)
+    bounds = pd.concat([anatomy.ligaments().set_index("ligament"), anatomy.fascia().set_index("band")])
+    for s in ct.structures.values():
+        if s.kind != "tendon":
+            lo, hi = (float(bounds.loc[s.name, k]) * ct.scale for k in ("length_min_mm", "length_max_mm"))
+            assert lo <= s.length_mm <= hi, (s.name, s.length_mm, lo, hi)
     # a strap is its sheet moved along its side direction by at most its table thickness, or half of it where it
     # was placed only as a half-thickness strap (since the rounding fixes of chapter 2 the phantom has none: the
     # default foot's book run has one, the tibionavicular)
