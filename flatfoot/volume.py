@@ -28,6 +28,10 @@ from .intersect import box_meets, boxes_overlap
 SOFT_TISSUE = "soft_tissue"
 
 
+#: How TetGen's own failures begin (``Internal TetGen error within `<function>`.``)
+INTERNAL_ERROR = "Internal TetGen error"
+
+
 class VolumeMeshError(RuntimeError):
     """TetGen refused or failed on the input; names the surfaces involved where they are known."""
 
@@ -208,12 +212,26 @@ def _run_tetgen(script: str, arrays: dict, timeout_s: float, memory_GiB: float) 
     return result, log, tmp
 
 
+def _tetgen_moved(arrays: dict, shift: np.ndarray, timeout_s: float, memory_GiB: float) -> tuple[dict | None, str]:
+    """:data:`_TETGEN` on the PLC ``arrays`` moved by ``-shift`` (mm), its nodes moved back; TetGen's ``Y`` keeps the
+    input nodes first, and they are given back bit for bit. Returns the result (or None) and TetGen's output."""
+    import shutil  # noqa: PLC0415
+
+    moved = dict(arrays, points=arrays["points"] - shift, seeds=arrays["seeds"] - shift)
+    result, log, tmp = _run_tetgen(_TETGEN, moved, timeout_s, memory_GiB)
+    shutil.rmtree(tmp, ignore_errors=True)
+    if result is not None and shift.any():
+        nodes, n_in = np.asarray(result["nodes"], float) + shift, len(arrays["points"])
+        if len(nodes) >= n_in and np.abs(nodes[:n_in] - arrays["points"]).max() < 1e-9:
+            nodes[:n_in] = arrays["points"]
+        result["nodes"] = nodes
+    return result, log
+
+
 def tetrahedralize(plc: PLC, params: MeshParams | None = None, timeout_s: float = 900.0,
                    memory_GiB: float = 8.0) -> tuple[VolumeMesh, dict]:
     """Mesh the PLC with TetGen (``pq…/…o/…AYQT…``, ``a`` with per-region volume bounds) in a subprocess. Returns the
     mesh and timing figures; a TetGen failure or crash is raised as :class:`VolumeMeshError`."""
-    import shutil  # noqa: PLC0415
-
     p = params or MeshParams()
     t0 = time.perf_counter()
     vmax = [p.soft_tissue_max_volume_mm3 if m == SOFT_TISSUE else p.bone_max_volume_mm3 if m == "bone" else 0.0
@@ -222,8 +240,15 @@ def tetrahedralize(plc: PLC, params: MeshParams | None = None, timeout_s: float 
                 + f"QT{p.coplanar_tolerance:g}")
     arrays = {"points": plc.points_mm, "faces": plc.faces, "seeds": plc.seeds_mm,
               "max_volume": np.where(np.array(vmax) > 0, vmax, -1.0), "switches": np.array(switches)}
-    result, log, tmp = _run_tetgen(_TETGEN, arrays, timeout_s, memory_GiB)
-    shutil.rmtree(tmp, ignore_errors=True)
+    result, log = _tetgen_moved(arrays, np.zeros(3), timeout_s, memory_GiB)
+    frame = "input"
+    if result is None and INTERNAL_ERROR in log:
+        # TetGen's refinement can stop on a point it fails to locate (``locate_point_walk``) where the same PLC
+        # moved by a few mm meshes: the rounding of its predicates' inputs decides it. Once more, then, in
+        # coordinates centred on the PLC's bounding box (the input nodes come back exactly).
+        shift = 0.5 * (plc.points_mm.min(axis=0) + plc.points_mm.max(axis=0))
+        result, log = _tetgen_moved(arrays, shift, timeout_s, memory_GiB)
+        frame = "centred"
     if result is None:
         why = next((line.split("TETGEN-ERROR", 1)[1].strip() for line in log.splitlines() if "TETGEN-ERROR" in line),
                    "the TetGen process ended without a mesh: " + (log.splitlines()[-1] if log else "no output"))
@@ -240,7 +265,7 @@ def tetrahedralize(plc: PLC, params: MeshParams | None = None, timeout_s: float 
     flip = tet_volumes(nodes, tets) < 0
     tets[flip] = tets[flip][:, [0, 2, 1, 3]]
     mesh = VolumeMesh(nodes, tets, region, list(plc.regions), list(plc.materials))
-    return mesh, {"meshing_time_s": time.perf_counter() - t0, "switches": switches}
+    return mesh, {"meshing_time_s": time.perf_counter() - t0, "switches": switches, "tetgen_frame": frame}
 
 
 # ----------------------------------------------------------------------------- quality

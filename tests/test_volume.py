@@ -112,6 +112,38 @@ def test_intersecting_surfaces_are_refused_and_diagnosed_in_a_subprocess(tmp_pat
     assert not list(tmp_path.iterdir())  # TetGen's temporary files stay out of the working folder
 
 
+def test_an_internal_tetgen_error_is_met_once_more_in_centred_coordinates(tmp_path, monkeypatch):
+    """TetGen's refinement can stop on a point it fails to locate (the ci profile's phantom with an 8 mm LCL did) where
+    the same PLC moved meshes: such an error is met by one more run centred on the PLC's bounding box, whose mesh comes
+    back in the input's coordinates with the input nodes bit for bit. Another failure is not run again."""
+    skin = _subdivided_box([40, 40, 40], [120, -40, 35], 4.0)
+    bone = _subdivided_box([16, 16, 16], [121, -43, 31], 2.0)
+    plc = volume.build_plc(skin, {"bone": bone}, {})
+    runs, real = [], volume._run_tetgen
+
+    def failing_first(error):
+        def run(script, arrays, *args):
+            runs.append(arrays["points"])
+            if len(runs) == 1:
+                return None, f"TETGEN-ERROR {error}", tmp_path
+            return real(script, arrays, *args)
+        return run
+
+    monkeypatch.setattr(volume, "_run_tetgen", failing_first("Internal TetGen error within `locate_point_walk`."))
+    mesh, info = volume.tetrahedralize(plc, volume.MeshParams(radius_edge=1.5, min_dihedral_deg=10.0))
+    assert info["tetgen_frame"] == "centred" and len(runs) == 2
+    assert np.allclose(runs[1].min(axis=0) + runs[1].max(axis=0), 0.0)  # the second run saw the PLC centred
+    assert np.array_equal(mesh.nodes_mm[:len(plc.points_mm)], plc.points_mm)
+    vols = volume.tet_volumes(mesh.nodes_mm, mesh.tets)
+    assert vols.min() > 0 and np.allclose(np.bincount(mesh.region, weights=vols), plc.surface_volume_mm3, rtol=1e-9)
+    assert mesh.nodes_mm.min(axis=0)[0] > 99  # the Steiner nodes are moved back too
+    runs.clear()
+    monkeypatch.setattr(volume, "_run_tetgen", failing_first("no answer within 900 s"))
+    with pytest.raises(volume.VolumeMeshError, match="no answer within 900 s"):
+        volume.tetrahedralize(plc)
+    assert len(runs) == 1
+
+
 def _grid_box(lo, hi, h: float) -> trimesh.Trimesh:
     """A closed box surface triangulated on the global grid of spacing ``h`` with each square split along its
     (min corner, max corner) diagonal, so that two boxes on one grid share identical triangles where they touch."""
