@@ -67,3 +67,26 @@ def tendon_lines(ct: ConnectiveTissue, bones: dict[str, trimesh.Trimesh], forces
     fig.suptitle(f"Tendon lines of action; arrows: force × {mm_per_N:g} mm/N at the proximal end")
     fig.tight_layout()
     return atomic.write_figure(fig, path, dpi=130)
+
+
+def crowding(crowd, path: str | Path) -> Path:
+    """Surface nodes per attached structure end for each bone (``anatomy.attachment_crowding``), fewest first;
+    bones where some structure end could not be placed in red, with that count beside the bar."""
+    import matplotlib  # noqa: PLC0415
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt  # noqa: PLC0415
+
+    fig, ax = plt.subplots(figsize=(8, 0.28 * len(crowd) + 1.2))
+    y = np.arange(len(crowd))[::-1]
+    short = crowd.ends_not_placed.to_numpy() > 0
+    ax.barh(y, crowd.nodes_per_end, color=np.where(short, "firebrick", "0.6"))
+    for yi, (v, k, e) in zip(y, crowd[["nodes_per_end", "ends_not_placed", "structure_ends"]].to_numpy()):
+        label = f"{int(k)} of {int(e)} ends not placed" if k else f"{int(e)} end{'s' * (e != 1)}"
+        ax.text(v + 0.5, yi, label, va="center", fontsize=7)
+    ax.set_yticks(y, [b.replace("_", " ") for b in crowd.index], fontsize=8)
+    ax.set_xlabel("surface nodes per attached structure end")
+    ax.set_title("How crowded each bone is (red: some structure on it could not be placed)", fontsize=9)
+    ax.set_xlim(0, crowd.nodes_per_end.max() * 1.35)
+    fig.tight_layout()
+    return atomic.write_figure(fig, path, dpi=130)

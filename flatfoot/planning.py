@@ -311,6 +311,7 @@ def settings_from(profile: dict) -> Settings:
                                        min_skin_clearance_mm=g("min_skin_clearance_mm", 1.0),
                                        surface_node_budget=int(g("surface_node_budget", 5500)),
                                        skin_node_weight=g("skin_node_weight", 0.2),
+                                       nodes_per_attachment=int(g("nodes_per_attachment", 0)),
                                        keep_phalanges_separate=bool(g("keep_phalanges_separate", False)),
                                        carve_spacing_mm=g("carve_spacing_mm", 0.25)),
         connective=replace(connective.ConnectiveParams(), attempts=int(g("attempts", 24)),

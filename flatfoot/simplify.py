@@ -87,12 +87,13 @@ MIN_VERTICES = 60
 
 
 def node_budget(meshes: dict[str, trimesh.Trimesh], total_vertices: int, min_vertices: int = MIN_VERTICES,
-                weights: dict[str, float] | None = None) -> dict[str, int]:
+                weights: dict[str, float] | None = None, floors: dict[str, int] | None = None) -> dict[str, int]:
     """Split a total surface-node budget over the surfaces in proportion to weighted area (≥ ``min_vertices``).
 
     ``weights`` lowers the node density of smooth surfaces (the skin) in favour of the curved bones.
     Surfaces whose share falls below ``min_vertices`` get the minimum and the others share the rest,
-    so the total stays on budget.
+    so the total stays on budget. ``floors`` then raises some surfaces to a least number of nodes (bones that carry
+    many attachment patches) on top of the budget: the others keep their shares.
     """
     weights = weights or {}
     area = {n: m.area * weights.get(n, 1.0) for n, m in meshes.items()}
@@ -105,7 +106,8 @@ def node_budget(meshes: dict[str, trimesh.Trimesh], total_vertices: int, min_ver
         if not low:
             break
         floor |= low
-    return {n: min_vertices if n in floor else int(round(share[n])) for n in area}
+    budget = {n: min_vertices if n in floor else int(round(share[n])) for n in area}
+    return {n: max(v, int((floors or {}).get(n, 0))) for n, v in budget.items()}
 
 
 def _simplified(name: str, mesh: trimesh.Trimesh, target: int, fix=None) -> tuple[trimesh.Trimesh, bool]:

@@ -20,7 +20,7 @@ import numpy as np
 import pandas as pd
 import trimesh
 
-from . import booleans, frame, gaps, intersect, proximity, repair, segments, shank, simplify
+from . import anatomy, booleans, frame, gaps, intersect, proximity, repair, segments, shank, simplify
 from .patient import Patient
 from .repair import SurfaceError, repair_surface
 
@@ -33,6 +33,9 @@ class SurfaceParams:
     keep_phalanges_separate: bool = False
     trim_margin_mm: float = 15.0  #: shank kept above the cut until the final cut
     skin_node_weight: float = 0.4  #: skin node density relative to the bones' (it is smoother)
+    nodes_per_attachment: int = 0  #: least surface nodes of a bone per structure end the anatomy tables attach to
+    #: it, added to the budget where its area share is less (0: none, by area alone). A patch is about one node's
+    #: ring of faces and shares no node with another, so a small bone with many ends runs out of free faces
     max_hausdorff_mm: float = 1.0  #: a surface simplified farther than this from its source gets more nodes
     carve_margin_mm: float = 0.05  #: carve this much wider than the gap (the vertex step closes the rest)
     carve_spacing_mm: float = 0.25  #: grid of the signed distances the joint gaps are carved on (profile parameter)
@@ -144,7 +147,11 @@ def prepare_surfaces(patient: Patient, params: SurfaceParams | None = None, verb
     _log(f"skin clearance: {clear_rep['min_clearance_before_mm']:.2f} → {clear_rep['min_clearance_after_mm']:.2f} mm",
          t0, verbose)
     all_surf = dict(gapped, skin=cleared)
-    budget = simplify.node_budget(all_surf, params.surface_node_budget, weights={"skin": params.skin_node_weight})
+    weights = {"skin": params.skin_node_weight}
+    floors = {n: params.nodes_per_attachment * k for n, k in anatomy.attachment_ends().items() if n in gapped}
+    budget = simplify.node_budget(all_surf, params.surface_node_budget, weights=weights, floors=floors)
+    added = sum(budget.values()) - sum(simplify.node_budget(all_surf, params.surface_node_budget, weights=weights)
+                                       .values())
     simple, budget, hausdorff = simplify.decimate_within(all_surf, budget, params.max_hausdorff_mm, donor="skin",
                                                          fix=_untangled, workers=params.simplify_workers)
     _log(f"simplified to {sum(len(m.vertices) for m in simple.values())} nodes", t0, verbose)
@@ -203,6 +210,7 @@ def prepare_surfaces(patient: Patient, params: SurfaceParams | None = None, verb
         "n_bone_segments": len([n for n in bones_s if n not in shank_names]),
         "surface_nodes_before": int(before_nodes),
         "surface_nodes_after": int(sum(len(m.vertices) for m in dict(bones_s, skin=cut.skin).values())),
+        "surface_nodes_added_for_attachments": int(added),  #: budget added by ``nodes_per_attachment``
         "all_watertight": bool(table["watertight"].all()),
         "min_bone_gap_mm": float(np.nanmin(table["min_gap_mm"])),
         "min_skin_clearance_mm": float(np.nanmin(table["min_skin_clearance_mm"])),
@@ -280,7 +288,8 @@ def acceptance(prepared: PreparedSurfaces, params: SurfaceParams, max_total_volu
                max_bone_volume_pct: float = 10.0, budget_tolerance_pct: float = 5.0) -> pd.DataFrame:
     """The issue's "done when" criteria for the surfaces, each with its value, limit and whether it is met."""
     s = prepared.summary
-    budget_err = (s["surface_nodes_after"] / params.surface_node_budget - 1) * 100
+    budget = params.surface_node_budget + s.get("surface_nodes_added_for_attachments", 0)
+    budget_err = (s["surface_nodes_after"] / budget - 1) * 100
     rows = [
         ("all surfaces closed and manifold", s["all_watertight"], "true", bool(s["all_watertight"])),
         ("smallest gap between bones (mm)", s["min_bone_gap_mm"], f"≥ {params.min_gap_mm:g}",

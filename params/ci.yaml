@@ -8,6 +8,7 @@ min_gap_mm: 1.0
 min_skin_clearance_mm: 1.0
 surface_node_budget: 3000
 skin_node_weight: 0.2
+nodes_per_attachment: 0    # least nodes of a bone per attached structure end, on top of the budget (0: by area)
 keep_phalanges_separate: false
 carve_spacing_mm: 0.5      # paper: 0.25; the carving's grid error is then up to about 0.25 mm, closed by the vertex step
 attempts: 8                # 02: placements tried per structure (paper: 24); a failing one tries them all

@@ -666,3 +666,21 @@ def test_inside_a_bone_under_a_structure_end_face_is_not_free():
     samples = routing._samples([bone, strap], P.min(0) - 2, P.max(0) + 2, 0.25, [(), ((0, len(ids)),)])
     _, outside = routing._signed(samples, P, 3.0)
     assert outside.tolist() == [False, False, True]
+
+
+def test_attachment_ends_count_every_end_of_the_tables_once():
+    segs = set(pd.read_csv(anatomy.paths.DATA / "segments.csv").segment)
+    ends = anatomy.attachment_ends()
+    assert set(ends) <= segs  # keyed by segment names, as chapter 1's surfaces are
+    assert sum(ends.values()) == 2 * 62 + 9 + 2 * 6
+    ligs = anatomy.ligaments(segs)
+    assert ends["navicular"] == int((ligs.bone_a == "navicular").sum() + (ligs.bone_b == "navicular").sum()) + 1
+    crowd = anatomy.attachment_crowding({"navicular": 188, "intermediate_cuneiform": 90, "tibia": 569, "toe_9": 50},
+                                        ["dorsal_talonavicular", "tibialis_posterior", "plantar_intercuneiform_mi"])
+    assert crowd.nodes_per_end.is_monotonic_increasing and "toe_9" not in crowd.index
+    assert crowd.loc["navicular", "nodes_per_end"] == pytest.approx(188 / ends["navicular"])
+    # the talonavicular ligament and the tibialis posterior (inserting on the navicular) end there; the
+    # intercuneiform ligament ends on the intermediate cuneiform
+    assert crowd.loc["navicular", "ends_not_placed"] == 2
+    assert crowd.loc["intermediate_cuneiform", "ends_not_placed"] == 1
+    assert crowd.loc["tibia", "ends_not_placed"] == 0

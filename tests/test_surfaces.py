@@ -216,6 +216,22 @@ def test_carving_pairs_in_two_processes_gives_the_one_process_surfaces_exactly()
     assert all(rep_one.moved_vertices[n] > 0 for n in spheres)  # every sphere was carved
 
 
+def test_a_node_floor_raises_one_surface_on_top_of_the_budget_and_leaves_the_others_their_area_shares():
+    from flatfoot import simplify
+
+    meshes = {f"ball_{k}": trimesh.creation.icosphere(subdivisions=3, radius=r) for k, r in enumerate((4.0, 6.0, 9.0))}
+    meshes["skin"] = trimesh.creation.icosphere(subdivisions=3, radius=30.0)
+    by_area = simplify.node_budget(meshes, 2000, weights={"skin": 0.2})
+    # icospheres of one subdivision: areas in proportion to r², the skin's weighted by 0.2
+    area = {"ball_0": 16.0, "ball_1": 36.0, "ball_2": 81.0, "skin": 0.2 * 900.0}
+    for n in meshes:
+        assert by_area[n] == pytest.approx(2000 * area[n] / sum(area.values()), abs=0.5)
+    floored = simplify.node_budget(meshes, 2000, weights={"skin": 0.2}, floors={"ball_0": 400, "ball_2": 10})
+    assert floored["ball_0"] == 400 > by_area["ball_0"]
+    assert {n: v for n, v in floored.items() if n != "ball_0"} == {n: v for n, v in by_area.items() if n != "ball_0"}
+    assert sum(floored.values()) == sum(by_area.values()) + 400 - by_area["ball_0"]
+
+
 def test_simplifying_in_two_processes_gives_the_one_process_surfaces_exactly():
     """decimate_within's first pass in worker processes: the same surfaces, budgets and Hausdorff distances bit for
     bit, on closed surfaces of different sizes (one of them given back nodes from the donor in a later round)."""
