@@ -104,12 +104,18 @@ def fascia(segments: set[str] | None = None, folder: Path | None = None) -> pd.D
     return t
 
 
-def attachment_ends(folder: Path | None = None) -> dict[str, int]:
-    """Per bone: how many structure ends the tables attach to it (both ends of each ligament, each tendon's
-    insertion, both ends of each fascia band). Each end takes a patch of the bone's surface faces."""
+def _structure_ends(folder: Path | None) -> pd.DataFrame:
+    """One row per structure end of the tables (``structure``, ``bone``): both ends of each ligament, each tendon's
+    insertion, both ends of each fascia band."""
     ligs, tens, fas = _read("ligaments.csv", folder), _read("tendons.csv", folder), _read("fascia.csv", folder)
-    ends = pd.concat([ligs.bone_a, ligs.bone_b, tens.insertion_bone, fas.origin_bone, fas.insertion_bone])
-    return {str(b): int(k) for b, k in ends.value_counts().items()}
+    pairs = [(ligs.ligament, ligs.bone_a), (ligs.ligament, ligs.bone_b), (tens.tendon, tens.insertion_bone),
+             (fas.band, fas.origin_bone), (fas.band, fas.insertion_bone)]
+    return pd.concat([pd.DataFrame({"structure": s, "bone": b}) for s, b in pairs], ignore_index=True)
+
+
+def attachment_ends(folder: Path | None = None) -> dict[str, int]:
+    """Per bone: how many structure ends the tables attach to it. Each end takes a patch of the bone's faces."""
+    return {str(b): int(k) for b, k in _structure_ends(folder).bone.value_counts().items()}
 
 
 def attachment_crowding(surface_nodes: dict[str, int], not_placed: list[str] = (),
@@ -117,13 +123,9 @@ def attachment_crowding(surface_nodes: dict[str, int], not_placed: list[str] = (
     """Per bone of ``surface_nodes`` (bone → its surface node count) that the tables attach anything to: the
     structure ends attached (:func:`attachment_ends`), surface nodes per end, and how many ends belong to the
     structures of ``not_placed``; fewest nodes per end first (the most crowded bones)."""
-    ends = attachment_ends(folder)
-    ligs, tens, fas = _read("ligaments.csv", folder), _read("tendons.csv", folder), _read("fascia.csv", folder)
-    missing = pd.concat([ligs.loc[ligs.ligament.isin(not_placed), "bone_a"],
-                         ligs.loc[ligs.ligament.isin(not_placed), "bone_b"],
-                         tens.loc[tens.tendon.isin(not_placed), "insertion_bone"],
-                         fas.loc[fas.band.isin(not_placed), "origin_bone"],
-                         fas.loc[fas.band.isin(not_placed), "insertion_bone"]]).value_counts()
-    rows = [{"bone": b, "surface_nodes": int(n), "structure_ends": ends[b], "nodes_per_end": n / ends[b],
-             "ends_not_placed": int(missing.get(b, 0))} for b, n in surface_nodes.items() if ends.get(b, 0)]
+    ends = _structure_ends(folder)
+    count = ends.bone.value_counts()
+    missing = ends.bone[ends.structure.isin(list(not_placed))].value_counts()
+    rows = [{"bone": b, "surface_nodes": int(n), "structure_ends": int(count[b]), "nodes_per_end": n / count[b],
+             "ends_not_placed": int(missing.get(b, 0))} for b, n in surface_nodes.items() if b in count.index]
     return pd.DataFrame(rows).set_index("bone").sort_values("nodes_per_end", kind="stable")
