@@ -82,7 +82,7 @@ def crowding(crowd, path: str | Path) -> Path:
     short = crowd.ends_not_placed.to_numpy() > 0
     ax.barh(y, crowd.nodes_per_end, color=np.where(short, "firebrick", "0.6"))
     for yi, (v, k, e) in zip(y, crowd[["nodes_per_end", "ends_not_placed", "structure_ends"]].to_numpy()):
-        label = f"{int(k)} of {int(e)} ends not placed" if k else f"{int(e)} end{'s' * (e != 1)}"
+        label = f"{int(k)} of {int(e)} ends not placed" if k else f"{int(e)} end" + ("" if e == 1 else "s")
         ax.text(v + 0.5, yi, label, va="center", fontsize=7)
     ax.set_yticks(y, [b.replace("_", " ") for b in crowd.index], fontsize=8)
     ax.set_xlabel("surface nodes per attached structure end")

@@ -684,3 +684,15 @@ def test_attachment_ends_count_every_end_of_the_tables_once():
     assert crowd.loc["navicular", "ends_not_placed"] == 2
     assert crowd.loc["intermediate_cuneiform", "ends_not_placed"] == 1
     assert crowd.loc["tibia", "ends_not_placed"] == 0
+
+
+def test_the_crowding_figure_has_a_bar_per_bone_of_the_table(tmp_path):
+    from PIL import Image as PILImage  # noqa: PLC0415
+
+    from flatfoot import connective_figures  # noqa: PLC0415
+
+    nodes = {"navicular": 188, "toe_2": 104, "tibia": 569, "cuboid": 226}  # toe_2 carries one end
+    crowd = anatomy.attachment_crowding(nodes, ["dorsal_talonavicular"])
+    path = connective_figures.crowding(crowd, tmp_path / "crowding.png")
+    with PILImage.open(path) as im:  # 8 in wide, 0.28 in per bone + 1.2 in, at 130 dpi
+        assert im.size == (8 * 130, int((0.28 * len(nodes) + 1.2) * 130))
