@@ -162,6 +162,25 @@ def test_prepare_surfaces_on_the_phantom(phantom):
     assert s["n_intersecting_faces"] == 0, s["intersections"]
 
 
+def test_nodes_per_attachment_gives_the_crowded_phantom_bones_their_floor_on_top_of_the_budget(phantom):
+    from flatfoot import anatomy, surfaces
+
+    plain = surfaces.prepare_surfaces(phantom, surfaces.SurfaceParams(surface_node_budget=3000), verbose=False)
+    params = surfaces.SurfaceParams(surface_node_budget=3000, nodes_per_attachment=20)
+    floored = surfaces.prepare_surfaces(phantom, params, verbose=False)
+    ends = anatomy.attachment_ends()
+    raised = [b for b, m in plain.bones.items() if b in ends and len(m.vertices) < 0.9 * 20 * ends[b]]
+    assert "navicular" in raised  # 14 ends on a small bone: the phantom's budget leaves it far fewer than 280 nodes
+    for b in raised:  # decimation reaches its target within a few nodes; gap repair may add some
+        assert len(floored.bones[b].vertices) >= 0.95 * 20 * ends[b], b
+    added = floored.summary["surface_nodes_added_for_attachments"]
+    assert plain.summary["surface_nodes_added_for_attachments"] == 0 < added
+    more = floored.summary["surface_nodes_after"] - plain.summary["surface_nodes_after"]
+    assert more == pytest.approx(added, rel=0.1)
+    budget_row = surfaces.acceptance(floored, params).loc["surface nodes vs budget (%)"]
+    assert budget_row["met"], budget_row
+
+
 def test_grid_inside_matches_a_sphere_exactly():
     sphere = trimesh.creation.icosphere(subdivisions=4, radius=5.0)
     sphere.apply_translation([0.013, -0.021, 0.007])
