@@ -145,11 +145,17 @@ def test_shank_cut_refuses_a_skin_that_is_too_short(phantom):
         shank.cut_shank(phantom.bones["tibia"], phantom.bones["fibula"], phantom.skin, axes, 400.0)
 
 
-def test_prepare_surfaces_on_the_phantom(phantom):
-    """End to end on the phantom: what already holds (the issue's remaining checks are listed in its note)."""
+@pytest.fixture(scope="module")
+def phantom_prepared(phantom):
+    """Chapter 1 on the phantom at the ci profile's budget."""
     from flatfoot import surfaces
 
-    r = surfaces.prepare_surfaces(phantom, surfaces.SurfaceParams(surface_node_budget=3000), verbose=False)
+    return surfaces.prepare_surfaces(phantom, surfaces.SurfaceParams(surface_node_budget=3000), verbose=False)
+
+
+def test_prepare_surfaces_on_the_phantom(phantom_prepared):
+    """End to end on the phantom: what already holds (the issue's remaining checks are listed in its note)."""
+    r = phantom_prepared
     s = r.summary
     assert s["n_bone_segments"] == 17 and s["all_watertight"]
     assert s["min_bone_gap_mm"] >= 1.0 and s["min_skin_clearance_mm"] >= 1.0
@@ -162,10 +168,11 @@ def test_prepare_surfaces_on_the_phantom(phantom):
     assert s["n_intersecting_faces"] == 0, s["intersections"]
 
 
-def test_nodes_per_attachment_gives_the_crowded_phantom_bones_their_floor_on_top_of_the_budget(phantom):
+def test_nodes_per_attachment_gives_the_crowded_phantom_bones_their_floor_on_top_of_the_budget(phantom,
+                                                                                               phantom_prepared):
     from flatfoot import anatomy, surfaces
 
-    plain = surfaces.prepare_surfaces(phantom, surfaces.SurfaceParams(surface_node_budget=3000), verbose=False)
+    plain = phantom_prepared
     params = surfaces.SurfaceParams(surface_node_budget=3000, nodes_per_attachment=20)
     floored = surfaces.prepare_surfaces(phantom, params, verbose=False)
     ends = anatomy.attachment_ends()
