@@ -15,7 +15,7 @@ keep_phalanges_separate: false
 carve_spacing_mm: 0.25     # grid of the joint-gap carving (finer: closer to the exact offset bisector, slower)
 # 03_volume_mesh: TetGen bounds (radius-edge, dihedral), largest tets per material (0: none), contact candidates,
 # and the largest tets of the finer levels for the convergence study (about 3x and 10x the paper's tets)
-volume_radius_edge: 3.2     # nodes, tets within ±15 % of the paper at 50 ligaments (3.8: nodes -15.2 %, 3.0: tets +15.3 %)
+volume_radius_edge: 3.8     # nodes, tets within ±15 % of the paper at 53 ligaments (3.6: tets +15.2 %; at 50 ligaments 3.2)
 volume_min_dihedral_deg: 0.0   # no dihedral bound: with Y the thin tets lie on input faces, which TetGen may not split
 volume_soft_tissue_max_volume_mm3: 0.0
 volume_bone_max_volume_mm3: 0.0
