@@ -229,9 +229,15 @@ def _tetgen_moved(arrays: dict, shift: np.ndarray, timeout_s: float, memory_GiB:
 
 
 def tetrahedralize(plc: PLC, params: MeshParams | None = None, timeout_s: float = 900.0,
-                   memory_GiB: float = 8.0) -> tuple[VolumeMesh, dict]:
+                   memory_GiB: float = 8.0, frame: str = "input") -> tuple[VolumeMesh, dict]:
     """Mesh the PLC with TetGen (``pq…/…o/…AYQT…``, ``a`` with per-region volume bounds) in a subprocess. Returns the
-    mesh and timing figures; a TetGen failure or crash is raised as :class:`VolumeMeshError`."""
+    mesh and timing figures; a TetGen failure or crash is raised as :class:`VolumeMeshError`.
+
+    ``frame``: ``"input"`` runs TetGen on the PLC's own coordinates and, after an internal TetGen error, once more
+    centred on its bounding box; ``"centred"`` runs it centred at once. Either way the mesh comes back in the input's
+    coordinates, with the input nodes bit for bit."""
+    if frame not in ("input", "centred"):
+        raise ValueError(f"frame must be 'input' or 'centred', got {frame!r}")
     p = params or MeshParams()
     t0 = time.perf_counter()
     vmax = [p.soft_tissue_max_volume_mm3 if m == SOFT_TISSUE else p.bone_max_volume_mm3 if m == "bone" else 0.0
@@ -240,13 +246,12 @@ def tetrahedralize(plc: PLC, params: MeshParams | None = None, timeout_s: float 
                 + f"QT{p.coplanar_tolerance:g}")
     arrays = {"points": plc.points_mm, "faces": plc.faces, "seeds": plc.seeds_mm,
               "max_volume": np.where(np.array(vmax) > 0, vmax, -1.0), "switches": np.array(switches)}
-    result, log = _tetgen_moved(arrays, np.zeros(3), timeout_s, memory_GiB)
-    frame = "input"
-    if result is None and INTERNAL_ERROR in log:
+    shift = 0.5 * (plc.points_mm.min(axis=0) + plc.points_mm.max(axis=0))
+    result, log = _tetgen_moved(arrays, shift if frame == "centred" else np.zeros(3), timeout_s, memory_GiB)
+    if result is None and INTERNAL_ERROR in log and frame == "input":
         # TetGen's refinement can stop on a point it fails to locate (``locate_point_walk``) where the same PLC
         # moved by a few mm meshes: the rounding of its predicates' inputs decides it. Once more, then, in
         # coordinates centred on the PLC's bounding box (the input nodes come back exactly).
-        shift = 0.5 * (plc.points_mm.min(axis=0) + plc.points_mm.max(axis=0))
         result, log = _tetgen_moved(arrays, shift, timeout_s, memory_GiB)
         frame = "centred"
     if result is None:
@@ -580,17 +585,33 @@ def refine(plc: PLC, tendons: dict[str, dict], cut_point: np.ndarray, cut_normal
     """:func:`mesh_foot` after the PLC: TetGen with ``params``, regions healed, pockets split, node sets. A finer
     level of a convergence study is this on the PLC of the profile's mesh. Returns the mesh and its figures."""
     t0 = time.perf_counter()
-    mesh, info = tetrahedralize(plc, params)
-    nb = face_neighbours(mesh.tets)  # found once: only a flat-tet flip below changes the tets (then found again)
-    info["n_healed_tets"] = heal_regions(mesh, plc, nb)
-    info["n_soft_tissue_pockets"] = split_pockets(mesh, nb)
-    info["n_flat_tets_flipped"] = flip_flat_tets(mesh, nb)
-    if info["n_flat_tets_flipped"]:
-        nb = face_neighbours(mesh.tets)
+    mesh, info, nb = _tetgen_healed(plc, params, "input")
+    if mesh is None and info["tetgen_frame"] == "input":
+        # a flat tet no 2-2 flip removes is TetGen's rounding too (the default foot's 4 mm³ level at q 3.2 with 53
+        # ligaments left one; centred, the same level meshed without): once more in centred coordinates
+        mesh, info, nb = _tetgen_healed(plc, params, "centred")
+    if mesh is None:
+        raise info["error"]
     node_sets(mesh, plc, cut_point, cut_normal, up, {n: t["end_vertices"] for n, t in tendons.items()},
               node_params, scale, nb)
     info.update(tetgen_time_s=info["meshing_time_s"], meshing_time_s=time.perf_counter() - t0)
     return mesh, info
+
+
+def _tetgen_healed(plc: PLC, params: MeshParams | None, frame: str):
+    """:func:`tetrahedralize` in ``frame``, regions healed, pockets split, flat tets flipped; returns the mesh (None
+    where a flat tet was left, the error then in the figures' ``"error"``), its figures and face neighbours."""
+    mesh, info = tetrahedralize(plc, params, frame=frame)
+    nb = face_neighbours(mesh.tets)  # found once: only a flat-tet flip below changes the tets (then found again)
+    info["n_healed_tets"] = heal_regions(mesh, plc, nb)
+    info["n_soft_tissue_pockets"] = split_pockets(mesh, nb)
+    try:
+        info["n_flat_tets_flipped"] = flip_flat_tets(mesh, nb)
+    except VolumeMeshError as exc:
+        return None, dict(info, error=exc), nb
+    if info["n_flat_tets_flipped"]:
+        nb = face_neighbours(mesh.tets)
+    return mesh, info, nb
 
 
 def refine_levels(plc: PLC, levels: list[MeshParams], tendons: dict[str, dict], cut_point: np.ndarray,

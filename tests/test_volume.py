@@ -298,3 +298,48 @@ def test_levels_refined_side_by_side_equal_those_refined_one_at_a_time():
     for (m2, _), (m1, _) in zip(both, alone):
         assert np.array_equal(m2.nodes_mm, m1.nodes_mm) and np.array_equal(m2.tets, m1.tets)
         assert np.array_equal(m2.region, m1.region) and np.array_equal(m2.node_sets["fixed"], m1.node_sets["fixed"])
+
+
+def test_a_flat_tet_no_flip_removes_is_met_once_more_in_centred_coordinates(monkeypatch):
+    """A flat tet that no 2-2 flip removes is TetGen's rounding, like its internal errors (the default foot's 4 mm³
+    convergence level at q 3.2 left one, and meshed without it in centred coordinates): ``refine`` meshes the PLC
+    once more, centred on its bounding box, and returns that mesh in the input's coordinates, the same mesh a centred
+    run gives at once. A flat tet left in both frames is raised after those two runs."""
+    skin = _grid_box([100, -20, -20], [140, 20, 20], 4.0)  # away from the origin: centring moves it
+    tibia = _grid_box([112, -8, -4], [128, 8, 20], 4.0)
+    plc = volume.build_plc(skin, {"tibia": tibia}, {})
+    runs, real_run, real_flip = [], volume._run_tetgen, volume.flip_flat_tets
+
+    def run(script, arrays, *args):
+        runs.append(arrays["points"])
+        return real_run(script, arrays, *args)
+
+    def left_in_first_run(mesh, neighbours=None):
+        if len(runs) == 1:
+            raise volume.VolumeMeshError("TetGen left 1 flat tet(s) that no 2-2 flip removes, in: soft_tissue")
+        return real_flip(mesh, neighbours)
+
+    monkeypatch.setattr(volume, "_run_tetgen", run)
+    monkeypatch.setattr(volume, "flip_flat_tets", left_in_first_run)
+    args = ({}, np.array([120, 0, 20.0]), np.array([0, 0, 1.0]), np.array([0, 0, 1.0]))
+    mp = volume.MeshParams(radius_edge=1.6, min_dihedral_deg=10.0)
+    mesh, info = volume.refine(plc, *args, mp)
+    assert info["tetgen_frame"] == "centred" and len(runs) == 2
+    assert np.allclose(runs[0].min(axis=0) + runs[0].max(axis=0), [240, 0, 0])  # the first run: input coordinates
+    assert np.allclose(runs[1].min(axis=0) + runs[1].max(axis=0), 0.0)  # the second: centred
+    assert np.array_equal(mesh.nodes_mm[:len(plc.points_mm)], plc.points_mm) and mesh.nodes_mm.min(axis=0)[0] > 99
+    assert len(mesh.node_sets["fixed"]) > 0
+    direct, direct_info = volume.tetrahedralize(plc, mp, frame="centred")
+    assert direct_info["tetgen_frame"] == "centred"
+    assert np.array_equal(direct.nodes_mm, mesh.nodes_mm) and np.array_equal(direct.tets, mesh.tets)
+    runs.clear()
+
+    def always_left(mesh, neighbours=None):
+        raise volume.VolumeMeshError("TetGen left 1 flat tet(s) that no 2-2 flip removes, in: soft_tissue")
+
+    monkeypatch.setattr(volume, "flip_flat_tets", always_left)
+    with pytest.raises(volume.VolumeMeshError, match="1 flat tet.*soft_tissue"):
+        volume.refine(plc, *args, mp)
+    assert len(runs) == 2
+    with pytest.raises(ValueError, match="frame"):
+        volume.tetrahedralize(plc, mp, frame="shifted")
