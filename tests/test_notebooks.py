@@ -87,6 +87,10 @@ def test_notebooks_run_on_ci_profile(patient, patient_id):
     va = summary(patient_id, "06_validation")  # issue 7's validation chapter on the ci profile
     assert va["n_mesh_levels"] == 3 and va["settled_by_t_end"] is True and va["max_numerical_factor_change_pct"] < 1
     root = paths.ROOT / "build" / "ci"
+    if patient_id != "phantom":  # the lateral collateral ligaments: the sides in ligaments.csv let their straps past
+        placed = (root / "runs" / patient_id / "02_connective_tissue" / "structures.csv").read_text().splitlines()
+        names = {line.split(",", 1)[0] for line in placed[1:]}  # the fibula, which a lateral strap crossed (47deec0)
+        assert {"anterior_talofibular", "posterior_talofibular", "calcaneofibular"} <= names, sorted(names)
     table = (root / va["sensitivity_table"]).read_text().splitlines()
     assert len(table) == 1 + 1 + va["n_sensitivity_runs"] and va["n_sensitivity_runs"] == 5  # ci: 3 factors
     assert (root / va["convergence_table"]).is_file() and (root / va["validation_table"]).is_file()
