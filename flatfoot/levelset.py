@@ -22,14 +22,19 @@ def _lattice(mesh: trimesh.Trimesh, faces: np.ndarray, sample_mm: float) -> tupl
 
 
 def lattice_samples(mesh: trimesh.Trimesh, sample_mm: float, lo: np.ndarray | None = None,
-                    hi: np.ndarray | None = None, cache: bool = False) -> tuple[np.ndarray, np.ndarray]:
+                    hi: np.ndarray | None = None, cache: bool = False,
+                    faces: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Points no farther apart than about ``sample_mm`` on the triangles of ``mesh`` (those near the box [lo, hi]
-    if given), and the index of the face each lies on.
+    if given; only ``faces``, increasing face indices, if given), and the index of the face each lies on.
 
     ``cache``: sample the whole surface once and keep it in trimesh's own cache of the mesh (dropped when its vertices
     or faces change; read-only arrays), then pick the faces near each box from it: for a surface asked again and again
     for small boxes. The points are the same, in the same order, either way (the lattice of a face does not depend on
     the other faces)."""
+    if faces is not None:  # the same points, in the same order, as the whole surface's of these faces
+        if lo is not None or cache:
+            raise ValueError("lattice_samples: faces goes with neither a box nor the cache")
+        return _lattice(mesh, np.asarray(faces, dtype=np.int64), sample_mm)
     faces = np.arange(len(mesh.faces))
     near = None
     if lo is not None:

@@ -53,22 +53,41 @@ class _MeshSamples(NamedTuple):
     face: np.ndarray  #: the face each sample is kept with
 
 
-def _mesh_samples(mesh, step) -> _MeshSamples:
+def _mesh_samples(mesh, step, lo: np.ndarray | None = None, hi: np.ndarray | None = None) -> _MeshSamples:
     """Samples every ``step`` on the mesh with their normals; then, to find the samples in a box quickly, the
     samples' order by face (with each face's first position in it) and each face's bounding box. Kept in trimesh's
     cache of the mesh (valid while its geometry is), so that every route of one build samples each surface once;
-    not in ``mesh.metadata``, which trimesh deep-copies into every concatenation."""
+    not in ``mesh.metadata``, which trimesh deep-copies into every concatenation.
+
+    With a box [lo, hi]: the first time a step is asked of a mesh, only the faces whose bounding boxes come within
+    1e-6 mm of the box are sampled, and that is not kept; the whole surface is sampled and kept from the second time
+    on. A step used once is common (a band's grid follows its length: the phantom's 30 steps made 485 surfaces
+    sampled whole for one box each, 21 s of its 97 s). The samples in the box are the same either way, in the same
+    order, with the same faces and normals: a point within the box lies on faces that all come within 1e-6 mm of it
+    (a face holds its lattice points up to rounding), so every sample that shares the point is there to be merged
+    with it, in the same order (a face's lattice does not depend on the other faces)."""
     key = ("flatfoot_route_samples", round(float(step), 9))
     got = mesh._cache[key]
-    if got is None:
-        x, f = levelset.lattice_samples(mesh, step, cache=True)
-        x, f, normals = _merge_shared_samples(x, f, mesh.face_normals)
-        by_face = np.argsort(f, kind="stable")
-        first = np.searchsorted(f[by_face], np.arange(len(mesh.faces) + 1))
-        tri = mesh.triangles
-        got = _MeshSamples(x, normals, by_face, first, tri.min(axis=1), tri.max(axis=1), f)
-        mesh._cache[key] = got
+    if got is not None:
+        return got
+    tri = mesh.triangles
+    f_lo, f_hi = tri.min(axis=1), tri.max(axis=1)
+    asked = ("flatfoot_route_samples_asked", key[1])
+    if lo is not None and mesh._cache[asked] is None:
+        mesh._cache[asked] = True
+        faces = np.flatnonzero(np.all((f_hi >= lo - 1e-6) & (f_lo <= hi + 1e-6), axis=1))
+        return _samples_of(mesh, levelset.lattice_samples(mesh, step, faces=faces), f_lo, f_hi)
+    got = _samples_of(mesh, levelset.lattice_samples(mesh, step, cache=True), f_lo, f_hi)
+    mesh._cache[key] = got
     return got
+
+
+def _samples_of(mesh, lattice: tuple[np.ndarray, np.ndarray], f_lo: np.ndarray, f_hi: np.ndarray) -> _MeshSamples:
+    """:class:`_MeshSamples` of lattice samples (points, their faces) of ``mesh``."""
+    x, f, normals = _merge_shared_samples(*lattice, mesh.face_normals)
+    by_face = np.argsort(f, kind="stable")
+    first = np.searchsorted(f[by_face], np.arange(len(mesh.faces) + 1))
+    return _MeshSamples(x, normals, by_face, first, f_lo, f_hi, f)
 
 
 def _merge_shared_samples(x: np.ndarray, f: np.ndarray, face_normals: np.ndarray):
@@ -129,7 +148,7 @@ def _samples(meshes, lo, hi, step, shared=None):
         vn.append(n[~on_bone])
         if not box_meets(m, lo, hi):  # far surfaces give their vertices only: no need to sample them at this step
             continue
-        samples = _mesh_samples(m, step)
+        samples = _mesh_samples(m, step, lo - 2 * step, hi + 2 * step)
         keep = _in_box(samples, lo - 2 * step, hi + 2 * step)
         if on_bone.any():
             keep = keep[~on_bone[m.faces[samples.face[keep]]].all(axis=1)]

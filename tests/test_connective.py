@@ -608,6 +608,33 @@ def test_samples_in_a_box_are_found_through_their_faces_exactly():
     assert len(routing._in_box(samples, np.full(3, 50.0), np.full(3, 60.0))) == 0
 
 
+
+def test_a_step_asked_once_samples_only_the_faces_near_its_box_with_the_whole_surfaces_samples_there():
+    """The first request of a step with a box samples only the faces near the box and keeps nothing; the second
+    samples the whole surface and keeps it. Within the box both give the same samples bit for bit, in the same order,
+    with the same faces and merged edge normals (a torus of several lattice orders, boxes that cut its faces)."""
+    from flatfoot import routing
+
+    rng = np.random.default_rng(11)
+    base = trimesh.creation.torus(9.0, 3.0)
+    base.vertices *= rng.uniform(0.8, 1.2, size=(1, 3))
+    whole = routing._mesh_samples(base.copy(), 0.45)  # no box: the whole surface, kept
+    sampled = 0
+    for _ in range(12):
+        lo = rng.uniform(-12, 8, size=3)
+        hi = lo + rng.uniform(1, 12, size=3)
+        mesh = base.copy()
+        part = routing._mesh_samples(mesh, 0.45, lo, hi)
+        assert len(part.x) < len(whole.x) and mesh._cache[("flatfoot_route_samples", 0.45)] is None
+        a, b = routing._in_box(part, lo, hi), routing._in_box(whole, lo, hi)
+        assert np.array_equal(part.x[a], whole.x[b]) and np.array_equal(part.normals[a], whole.normals[b])
+        assert np.array_equal(part.face[a], whole.face[b])
+        sampled += len(a) > 0
+        again = routing._mesh_samples(mesh, 0.45, lo, hi)  # asked again: the whole surface, kept from now on
+        assert np.array_equal(again.x, whole.x) and mesh._cache[("flatfoot_route_samples", 0.45)] is again
+    assert sampled >= 6
+
+
 # ---------------------------------------------------------------- robustness to rounding
 
 def test_faces_that_only_touch_do_not_cross_and_faces_that_pierce_do():
