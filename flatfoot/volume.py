@@ -586,12 +586,14 @@ def refine(plc: PLC, tendons: dict[str, dict], cut_point: np.ndarray, cut_normal
     level of a convergence study is this on the PLC of the profile's mesh. Returns the mesh and its figures."""
     t0 = time.perf_counter()
     mesh, info, nb = _tetgen_healed(plc, params, "input")
-    if mesh is None and info["tetgen_frame"] == "input":
+    retried = mesh is None and info["tetgen_frame"] == "input"
+    if retried:
         # a flat tet no 2-2 flip removes is TetGen's rounding too (the default foot's 4 mm³ level at q 3.2 with 53
         # ligaments left one; centred, the same level meshed without): once more in centred coordinates
         mesh, info, nb = _tetgen_healed(plc, params, "centred")
     if mesh is None:
-        raise info["error"]
+        raise VolumeMeshError(f"{info['error']}" + (" (in the input's coordinates, and again centred on the PLC's "
+                                                     "bounding box)" if retried else ""))
     node_sets(mesh, plc, cut_point, cut_normal, up, {n: t["end_vertices"] for n, t in tendons.items()},
               node_params, scale, nb)
     info.update(tetgen_time_s=info["meshing_time_s"], meshing_time_s=time.perf_counter() - t0)

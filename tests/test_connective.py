@@ -608,7 +608,6 @@ def test_samples_in_a_box_are_found_through_their_faces_exactly():
     assert len(routing._in_box(samples, np.full(3, 50.0), np.full(3, 60.0))) == 0
 
 
-
 def test_a_step_asked_once_samples_only_the_faces_near_its_box_with_the_whole_surfaces_samples_there():
     """The first request of a step with a box samples only the faces near the box and keeps nothing; the second
     samples the whole surface and keeps it. Within the box both give the same samples bit for bit, in the same order,

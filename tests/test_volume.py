@@ -338,7 +338,7 @@ def test_a_flat_tet_no_flip_removes_is_met_once_more_in_centred_coordinates(monk
         raise volume.VolumeMeshError("TetGen left 1 flat tet(s) that no 2-2 flip removes, in: soft_tissue")
 
     monkeypatch.setattr(volume, "flip_flat_tets", always_left)
-    with pytest.raises(volume.VolumeMeshError, match="1 flat tet.*soft_tissue"):
+    with pytest.raises(volume.VolumeMeshError, match="1 flat tet.*soft_tissue.*again centred"):
         volume.refine(plc, *args, mp)
     assert len(runs) == 2
     with pytest.raises(ValueError, match="frame"):
