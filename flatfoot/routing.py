@@ -148,8 +148,9 @@ def _samples(meshes, lo, hi, step, shared=None):
         vn.append(n[~on_bone])
         if not box_meets(m, lo, hi):  # far surfaces give their vertices only: no need to sample them at this step
             continue
-        samples = _mesh_samples(m, step, lo - 2 * step, hi + 2 * step)
-        keep = _in_box(samples, lo - 2 * step, hi + 2 * step)
+        box = (lo - 2 * step, hi + 2 * step)  # one box for both: the samples are exact only inside the one asked for
+        samples = _mesh_samples(m, step, *box)
+        keep = _in_box(samples, *box)
         if on_bone.any():
             keep = keep[~on_bone[m.faces[samples.face[keep]]].all(axis=1)]
         pts.append(samples.x[keep])
