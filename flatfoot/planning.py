@@ -309,9 +309,9 @@ def settings_from(profile: dict) -> Settings:
     return Settings(
         surface=surfaces.SurfaceParams(min_gap_mm=g("min_gap_mm", 1.0),
                                        min_skin_clearance_mm=g("min_skin_clearance_mm", 1.0),
-                                       surface_node_budget=int(g("surface_node_budget", 5500)),
-                                       skin_node_weight=g("skin_node_weight", 0.2),
-                                       nodes_per_attachment=int(g("nodes_per_attachment", 0)),
+                                       surface_node_budget=int(g("surface_node_budget", 4900)),
+                                       skin_node_weight=g("skin_node_weight", 0.24),
+                                       nodes_per_attachment=int(g("nodes_per_attachment", 25)),
                                        keep_phalanges_separate=bool(g("keep_phalanges_separate", False)),
                                        carve_spacing_mm=g("carve_spacing_mm", 0.25)),
         connective=replace(connective.ConnectiveParams(), attempts=int(g("attempts", 24)),

@@ -8,9 +8,9 @@ cantilever_levels: [1, 2, 4, 8]
 # 01_surface_meshes: joint space, soft tissue under the skin, and the surface-node budget for the paper's mesh size
 min_gap_mm: 1.0
 min_skin_clearance_mm: 1.0
-surface_node_budget: 5500   # with TetGen's q 3.8 below: within 15 % of the paper's 13,830 nodes and 66,051 tets
-skin_node_weight: 0.2       # skin node density relative to the bones' (smooth: fewer nodes)
-nodes_per_attachment: 0    # least nodes of a bone per attached structure end, on top of the budget (0: by area)
+surface_node_budget: 4900   # + 750 for nodes_per_attachment, with q 3.8 below: within 15 % of 13,830 nodes, 66,051 tets
+skin_node_weight: 0.24      # skin node density relative to the bones' (smooth: fewer nodes; 0.24 keeps its ~1,060)
+nodes_per_attachment: 25   # least nodes of a bone per attached structure end, on top of the budget (0: by area)
 keep_phalanges_separate: false
 carve_spacing_mm: 0.25     # grid of the joint-gap carving (finer: closer to the exact offset bisector, slower)
 # 03_volume_mesh: TetGen bounds (radius-edge, dihedral), largest tets per material (0: none), contact candidates,

@@ -107,7 +107,8 @@ def test_a_moved_copy_in_metres_meets_the_same_criteria(phantom, phantom_result,
     _same_result(phantom_result, r, volume_tol_pct=0.5, node_tol=0.05)
 
 
-PAPER = surfaces.SurfaceParams(surface_node_budget=5500, skin_node_weight=0.2)  # params/paper.yaml's chapter 1
+PAPER = surfaces.SurfaceParams(surface_node_budget=4900, skin_node_weight=0.24,  # params/paper.yaml's chapter 1
+                               nodes_per_attachment=25)
 
 
 def _prepare(folder: str):
