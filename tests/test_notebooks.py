@@ -6,12 +6,15 @@ re-executes a notebook only when one of its inputs changed.
 
 from __future__ import annotations
 
+import ast
 import json
 import re
 import shutil
 from pathlib import Path
 
+import nbformat
 import pytest
+import yaml
 
 from flatfoot import paths
 
@@ -56,6 +59,33 @@ def summary(patient_id: str, notebook: str, profile: str = "ci") -> dict:
 
 def test_every_notebook_declares_its_summary_keys():
     assert NOTEBOOKS and set(NOTEBOOKS) == set(SUMMARY_KEYS)
+
+
+def _parameter_defaults(notebook: str) -> dict:
+    """The literal values its papermill ``parameters`` cell assigns."""
+    nb = nbformat.read(paths.ROOT / "notebooks" / f"{notebook}.ipynb", as_version=4)
+    (cell,) = [c for c in nb.cells if "parameters" in c.metadata.get("tags", [])]
+    out = {}
+    for node in ast.parse(cell.source).body:
+        if isinstance(node, ast.Assign) and len(node.targets) == 1 and isinstance(node.targets[0], ast.Name):
+            try:
+                out[node.targets[0].id] = ast.literal_eval(node.value)
+            except ValueError:
+                continue
+    return out
+
+
+def test_parameter_cells_default_to_the_paper_profile():
+    """A chapter run by hand (papermill injects nothing) computes the paper profile: each parameter the profile also
+    sets has the profile's value in the cell. Chapter 7's cell had TetGen's q at 3.0 after the profile went to 3.8."""
+    profile = yaml.safe_load((paths.ROOT / "params" / "paper.yaml").read_text())
+    shared = 0
+    for nb in NOTEBOOKS:
+        cell = _parameter_defaults(nb)
+        differ = {k: (v, profile[k]) for k, v in cell.items() if k in profile and v != profile[k]}
+        assert not differ, f"{nb}: parameter cell vs params/paper.yaml: {differ}"
+        shared += len(set(cell) & set(profile))
+    assert shared >= 40  # the cells do name the profile's parameters
 
 
 @pytest.mark.notebooks

@@ -10,8 +10,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 import trimesh
+import yaml
 
-from flatfoot import surface_io, surfaces
+from flatfoot import paths, planning, surface_io, surfaces
 from flatfoot.patient import PatientError, UnitWarning, load_patient
 from flatfoot.repair import SurfaceError
 
@@ -107,8 +108,7 @@ def test_a_moved_copy_in_metres_meets_the_same_criteria(phantom, phantom_result,
     _same_result(phantom_result, r, volume_tol_pct=0.5, node_tol=0.05)
 
 
-PAPER = surfaces.SurfaceParams(surface_node_budget=4900, skin_node_weight=0.24,  # params/paper.yaml's chapter 1
-                               nodes_per_attachment=25)
+PAPER = planning.settings_from(yaml.safe_load((paths.ROOT / "params" / "paper.yaml").read_text())).surface
 
 
 def _prepare(folder: str):
