@@ -555,7 +555,8 @@ def _band_attempts(name, kind, a, b, n, width, thickness, toward, placer: _Place
     is clean: first with the strap's cross-section (radius √(width·thickness/π)), then with radius thickness/2.
     Each rises from its patch along ``n``, runs along a shortest path through the free soft tissue
     (``routing.route_between``) and comes down onto the other patch along ``-n``; a detour longer than the table's
-    length bound is refused. Yields the attempts lazily (the candidate search costs time)."""
+    length bound is refused, and so, before it is routed, is a pair of patches farther apart than the bound. Yields
+    the attempts lazily (the candidate search costs time)."""
     p, scale = placer.p, placer.scale
     xa, xb = placer.bones[a].vertices, placer.bones[b].vertices
     basis = np.vstack([placer.axes.long, placer.axes.medial, placer.axes.up])
@@ -582,6 +583,13 @@ def _band_attempts(name, kind, a, b, n, width, thickness, toward, placer: _Place
                 pa = placer.patch(a, va, ca, 2 * r / scale)
                 pb = placer.patch(b, vb, cb, 2 * r / scale)
                 ma, mb = placer.bones[a], placer.bones[b]
+                # the centre line runs from one patch's outline centre to the other's, so it is no shorter than the
+                # straight line between them: a pair farther apart than the bound is refused before its routing
+                # (chapter 2, the same structures: default foot, paper, 80 s → 69 s; phantom, ci, 92 s → 46 s)
+                apart = float(np.linalg.norm(ma.vertices[pa.loop].mean(0) - mb.vertices[pb.loop].mean(0)))
+                if np.isfinite(max_length_mm) and apart > max_length_mm * scale:
+                    raise ValueError(f"would run at least {apart:.0f} mm (its patches lie that far apart), over its "
+                                     f"length bound of {max_length_mm * scale:.0f} mm")
                 try:
                     path = routing.route_between(pa.centre(ma) + lift * n, pb.centre(mb) + lift * n, r,
                                                  placer.obstacles, placer.skin, p.band, scale, basis)

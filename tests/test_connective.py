@@ -321,6 +321,32 @@ def test_a_round_band_goes_over_a_wall_on_the_joint_and_lands_on_both_bones():
     assert s.length_mm > 2 * 6.0  # up and down the wall at least
 
 
+def test_a_band_between_patches_farther_apart_than_its_bound_is_refused_before_it_is_routed(monkeypatch):
+    """A round band's centre line runs from one patch's outline centre to the other's, so it is at least the
+    straight line between them long: with a bound below that, no route is searched, and the error gives the
+    distance. With a bound above it the band is routed (over the wall) and refused by its routed length."""
+    bones = {k: trimesh.Trimesh(*v) for k, v in _two_blocks().items()}
+    wall = trimesh.creation.box(extents=[4, 30, 6])
+    wall.apply_translation([0, 0, 8.0])
+    axes = frame.FootAxes(np.zeros(3), np.array([0.0, 0, 1]), np.array([1.0, 0, 0]), np.array([0.0, 1, 0]))
+    p = connective.ConnectiveParams()
+    placer = connective._Placer(bones, trimesh.creation.box(extents=[80, 50, 60]), axes,
+                                attachments.Obstacles({**bones, "wall": wall}), p, 1.0)
+    routed = []
+    real = routing.route_between
+    monkeypatch.setattr(routing, "route_between", lambda *a, **k: routed.append(1) or real(*a, **k))
+    row = pd.Series({"ligament": "far_band", "bone_a": "a", "bone_b": "b", "side": "dorsal", "toward": "",
+                     "width_mm": "6", "thickness_mm": "2", "length_min_mm": "1", "length_max_mm": "6"})
+    with pytest.raises(connective.ConnectiveError, match=r"would run at least (\d+) mm \(its patches lie that far "
+                                                         r"apart\), over its length bound of 6 mm"):
+        connective._ligament(row, placer, "band")
+    assert not routed
+    row["length_max_mm"] = "14"  # the patches lie closer than that, the route over the 6 mm wall does not
+    with pytest.raises(connective.ConnectiveError, match=r"would run \d+ mm, over its length bound of 14 mm"):
+        connective._ligament(row, placer, "band")
+    assert routed
+
+
 def test_an_explicit_attachment_pins_that_end_and_the_other_end_follows():
     raw = _two_blocks()
     bones = {k: trimesh.Trimesh(*v) for k, v in raw.items()}
