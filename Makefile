@@ -88,12 +88,12 @@ $(STAMP): FORCE $(PATIENT)/patient.toml | $(ENV)
 data-check: | $(ENV)
 	$(PY) -m flatfoot.cli check-patient $(PATIENT)
 
-# --- notebooks → executed notebooks (papermill, kernel 'flatfoot') ----------------------------------------
+# --- notebooks → executed notebooks (papermill with kernel 'flatfoot' on IPC sockets: flatfoot/execute.py) ---
 execute: $(EXECUTED)
 $(RUN)/%.ipynb: notebooks/%.ipynb $(SOURCES) params/$(PROFILE).yaml $(STAMP) $(KERNEL) Makefile | $(ENV)
 	@mkdir -p $(@D)
 	@echo "── executing $< (patient $(PATIENT_NAME), profile $(PROFILE))"
-	$(PY) -m papermill $< $(@D)/.$(@F).part.ipynb -k flatfoot --cwd notebooks --log-level WARNING --no-progress-bar \
+	$(PY) -m flatfoot.execute $< $(@D)/.$(@F).part.ipynb -k flatfoot --cwd notebooks --log-level WARNING --no-progress-bar \
 	  -f params/$(PROFILE).yaml -p patient $(abspath $(PATIENT)) -p build_dir $(OUT_ROOT) $(NB_ARGS)
 	$(PY) -m flatfoot.cli check-executed $(@D)/.$(@F).part.ipynb
 	@mv $(@D)/.$(@F).part.ipynb $@

@@ -163,3 +163,28 @@ def test_a_changed_patient_input_re_executes(tmp_path):
     second = make("execute", "PROFILE=ci", f"PATIENT={folder}", "NOTEBOOKS=notebooks/00_patient.ipynb")
     assert second.returncode == 0 and "executing" in second.stdout
     assert summary("phantom_copy", "00_patient")["body_mass_kg"] == 81.5
+
+
+def test_two_notebooks_run_at_once_each_with_its_kernel_on_ipc_sockets_of_its_own(tmp_path):
+    """``flatfoot.execute`` (what make runs) puts each kernel on the IPC transport with its socket files in a
+    folder of its own process, removed afterwards: two notebooks started together cannot be given one port."""
+    import subprocess
+    import sys
+
+    nb = nbformat.v4.new_notebook()
+    nb.cells = [nbformat.v4.new_code_cell("import json, ipykernel\n"
+                                          "c = json.load(open(ipykernel.get_connection_file()))\n"
+                                          "print(c['transport'], c['ip'])")]
+    nbformat.write(nb, tmp_path / "probe.ipynb")
+    runs = [subprocess.Popen([sys.executable, "-m", "flatfoot.execute", str(tmp_path / "probe.ipynb"),
+                              str(tmp_path / f"out{k}.ipynb"), "-k", "python3", "--log-level", "WARNING",
+                              "--no-progress-bar"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+            for k in range(2)]
+    logs = [r.communicate(timeout=120)[0] for r in runs]
+    assert [r.returncode for r in runs] == [0, 0], logs
+    seen = [nbformat.read(tmp_path / f"out{k}.ipynb", as_version=4).cells[0].outputs[0]["text"].split()
+            for k in range(2)]
+    assert [s[0] for s in seen] == ["ipc", "ipc"]
+    folders = {Path(s[1]).parent for s in seen}
+    assert len(folders) == 2 and all(f.name.startswith("flatfoot-kernel-") and not f.exists() for f in folders)
+    assert not any("DELIM" in log for log in logs)
