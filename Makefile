@@ -93,7 +93,8 @@ execute: $(EXECUTED)
 $(RUN)/%.ipynb: notebooks/%.ipynb $(SOURCES) params/$(PROFILE).yaml $(STAMP) $(KERNEL) Makefile | $(ENV)
 	@mkdir -p $(@D)
 	@echo "── executing $< (patient $(PATIENT_NAME), profile $(PROFILE))"
-	$(PY) -m flatfoot.execute $< $(@D)/.$(@F).part.ipynb -k flatfoot --cwd notebooks --log-level WARNING --no-progress-bar \
+	$(PY) -m flatfoot.execute $< $(@D)/.$(@F).part.ipynb -k flatfoot --cwd notebooks --log-level WARNING \
+	  --no-progress-bar \
 	  -f params/$(PROFILE).yaml -p patient $(abspath $(PATIENT)) -p build_dir $(OUT_ROOT) $(NB_ARGS)
 	$(PY) -m flatfoot.cli check-executed $(@D)/.$(@F).part.ipynb
 	@mv $(@D)/.$(@F).part.ipynb $@

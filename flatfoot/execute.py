@@ -5,9 +5,8 @@ port 0 and closing them, and the kernel binds those ports a moment later; two ke
 can therefore be given the same port. Seen once, in a fresh clone's book at ``c5da472`` (AMD, chapters 0 and 2
 started together when chapter 1 ended): chapter 0's kernel got messages that were not Jupyter's on its control
 port ("DELIM not in msg_list" in the stderr of every cell), most likely the other kernel's heartbeat pings, and
-the build stopped there. Over IPC each channel is a
-socket file; here they lie in a folder of this process's own, so no two kernels can share one. The folder is
-removed afterwards (jupyter_client removes the socket files).
+the build stopped there. Over IPC each channel is a socket file; here they lie in a folder of this process's own,
+so no two kernels can share one. The folder is removed afterwards (jupyter_client removes the socket files).
 """
 
 from __future__ import annotations
