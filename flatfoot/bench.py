@@ -17,7 +17,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 from . import inventory, paths
 from .patient import load_patient
@@ -108,10 +107,6 @@ def _timed(label: str, fn, rows: list, target: str = ""):
     return out
 
 
-def _profile(profile: str) -> dict:
-    return yaml.safe_load((paths.ROOT / "params" / f"{profile}.yaml").read_text())
-
-
 def standing_rows(profile: str, patient_id: str = "bodyparts3d_right_foot") -> list[tuple[str, str, str]]:
     """The balanced-standing run on the default foot's chapter-3 mesh at the profile's step (issue 7: ≤ 15 s on
     2 cores for the paper profile), built and run in this process; needs the chapters run (``make book``)."""
@@ -121,7 +116,7 @@ def standing_rows(profile: str, patient_id: str = "bodyparts3d_right_foot") -> l
     runs = root / "runs" / patient_id
     if not (runs / "03_volume_mesh" / "volume_mesh.npz").is_file():
         return [(f"standing, {patient_id}: not measured", "", f"run `make book PROFILE={profile}` first")]
-    prof = _profile(profile)
+    prof = paths.profile(profile)
     bones = surfaces.load_prepared(runs / "01_surface_meshes")[0]
     _, tendons = connective.load_saved(runs / "02_connective_tissue")
     mesh = volume_io.load(runs / "03_volume_mesh")

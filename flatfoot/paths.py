@@ -18,6 +18,13 @@ BUILD = Path(os.environ.get("FLATFOOT_BUILD", ROOT / "build"))
 DATA_DIR_ENV = "FLATFOOT_DATA"
 
 
+def profile(name: str) -> dict:
+    """The parameters of the profile ``name`` (``params/<name>.yaml``: ``paper`` or ``ci``)."""
+    import yaml  # noqa: PLC0415
+
+    return yaml.safe_load((PARAMS / f"{name}.yaml").read_text())
+
+
 def data_dir() -> Path | None:
     """The data directory named by ``FLATFOOT_DATA``, or None when it is unset or empty."""
     value = os.environ.get(DATA_DIR_ENV, "").strip()

@@ -14,7 +14,6 @@ from pathlib import Path
 
 import nbformat
 import pytest
-import yaml
 
 from flatfoot import paths
 
@@ -78,7 +77,7 @@ def _parameter_defaults(notebook: str) -> dict:
 def test_parameter_cells_default_to_the_paper_profile():
     """A chapter run by hand (papermill injects nothing) computes the paper profile: each parameter the profile also
     sets has the profile's value in the cell. Chapter 7's cell had TetGen's q at 3.0 after the profile went to 3.8."""
-    profile = yaml.safe_load((paths.ROOT / "params" / "paper.yaml").read_text())
+    profile = paths.profile("paper")
     shared = 0
     for nb in NOTEBOOKS:
         cell = _parameter_defaults(nb)

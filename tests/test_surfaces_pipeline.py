@@ -10,7 +10,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 import trimesh
-import yaml
 
 from flatfoot import paths, planning, surface_io, surfaces
 from flatfoot.patient import PatientError, UnitWarning, load_patient
@@ -108,7 +107,7 @@ def test_a_moved_copy_in_metres_meets_the_same_criteria(phantom, phantom_result,
     _same_result(phantom_result, r, volume_tol_pct=0.5, node_tol=0.05)
 
 
-PAPER = planning.settings_from(yaml.safe_load((paths.ROOT / "params" / "paper.yaml").read_text())).surface
+PAPER = planning.settings_from(paths.profile("paper")).surface
 
 
 def _prepare(folder: str):
