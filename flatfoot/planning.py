@@ -304,26 +304,29 @@ def best_variant(table: pd.DataFrame, criterion: str = "joint_von_mises_mean_kPa
 
 def settings_from(profile: dict) -> Settings:
     """:class:`Settings` from a profile's parameters (the names of ``params/<profile>.yaml`` and of the chapters'
-    parameter cells); chapter 2's rule parameters not in the profile keep their defaults."""
-    g = profile.get
+    parameter cells). A parameter the profile leaves out takes the paper profile's value; chapter 2's rule
+    parameters and the dihedral upper bound, which no profile sets, keep their defaults."""
+    paper = paths.profile("paper")
+
+    def g(key: str, default=None):
+        return profile.get(key, paper.get(key, default))
+
     return Settings(
-        surface=surfaces.SurfaceParams(min_gap_mm=g("min_gap_mm", 1.0),
-                                       min_skin_clearance_mm=g("min_skin_clearance_mm", 1.0),
-                                       surface_node_budget=int(g("surface_node_budget", 4900)),
-                                       skin_node_weight=g("skin_node_weight", 0.24),
-                                       nodes_per_attachment=int(g("nodes_per_attachment", 25)),
-                                       keep_phalanges_separate=bool(g("keep_phalanges_separate", False)),
-                                       carve_spacing_mm=g("carve_spacing_mm", 0.25)),
+        surface=surfaces.SurfaceParams(min_gap_mm=g("min_gap_mm"), min_skin_clearance_mm=g("min_skin_clearance_mm"),
+                                       surface_node_budget=int(g("surface_node_budget")),
+                                       skin_node_weight=g("skin_node_weight"),
+                                       nodes_per_attachment=int(g("nodes_per_attachment")),
+                                       keep_phalanges_separate=bool(g("keep_phalanges_separate")),
+                                       carve_spacing_mm=g("carve_spacing_mm")),
         connective=replace(connective.ConnectiveParams(), attempts=int(g("attempts", 24)),
                            min_patch_separation_mm=g("min_patch_separation_mm", 8.0),
                            clearance_mm=g("clearance_mm", 0.6)),
-        mesh=volume.MeshParams(radius_edge=g("volume_radius_edge", 3.8),
-                               min_dihedral_deg=g("volume_min_dihedral_deg", 0.0),
+        mesh=volume.MeshParams(radius_edge=g("volume_radius_edge"), min_dihedral_deg=g("volume_min_dihedral_deg"),
                                max_dihedral_deg=g("volume_max_dihedral_deg", 150.0),
-                               soft_tissue_max_volume_mm3=g("volume_soft_tissue_max_volume_mm3", 0.0),
-                               bone_max_volume_mm3=g("volume_bone_max_volume_mm3", 0.0)),
-        node_sets=volume.NodeSetParams(plantar_max_height_mm=g("plantar_max_height_mm", 25.0)),
-        standing=standing.StandingParams(dt_s=g("dt_s", 2e-3), t_end_s=g("t_end_s", 0.1), ramp_s=g("ramp_s", 0.05)))
+                               soft_tissue_max_volume_mm3=g("volume_soft_tissue_max_volume_mm3"),
+                               bone_max_volume_mm3=g("volume_bone_max_volume_mm3")),
+        node_sets=volume.NodeSetParams(plantar_max_height_mm=g("plantar_max_height_mm")),
+        standing=standing.StandingParams(dt_s=g("dt_s"), t_end_s=g("t_end_s"), ramp_s=g("ramp_s")))
 
 
 #: The published trends of literature.md §5 that the sweep is compared with: (trend, source, test on the table)
