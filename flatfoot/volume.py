@@ -593,7 +593,7 @@ def refine(plc: PLC, tendons: dict[str, dict], cut_point: np.ndarray, cut_normal
         mesh, info, nb = _tetgen_healed(plc, params, "centred")
     if mesh is None:
         raise VolumeMeshError(f"{info['error']}" + (" (in the input's coordinates, and again centred on the PLC's "
-                                                     "bounding box)" if retried else ""))
+                                                     "bounding box)" if retried else "")) from info["error"]
     node_sets(mesh, plc, cut_point, cut_normal, up, {n: t["end_vertices"] for n, t in tendons.items()},
               node_params, scale, nb)
     info.update(tetgen_time_s=info["meshing_time_s"], meshing_time_s=time.perf_counter() - t0)
