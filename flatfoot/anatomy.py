@@ -66,8 +66,17 @@ def _check_directions(table: pd.DataFrame, columns: list[str], key: str) -> None
 
 
 def ligaments(segments: set[str] | None = None, folder: Path | None = None) -> pd.DataFrame:
-    """The ligament table: one row per ligament, its two bones, side, width/thickness and length bounds (mm)."""
+    """The ligament table: one row per ligament, its two bones, side, width/thickness and length bounds (mm).
+
+    ``deep`` (true/false; false where a patient's table has no such column) marks a ligament that lies against a
+    third bone's articular surface inside a joint's wall and is placed right after the interosseous ligaments
+    (``connective.placement_order``)."""
     t = _read("ligaments.csv", folder)
+    if "deep" not in t:
+        t["deep"] = False
+    if t["deep"].dtype != bool:
+        raise AnatomyError(f"{t.attrs['path']}: column 'deep' must be true or false in every row "
+                           f"(found {sorted(set(map(str, t['deep'])) - {'True', 'False'})})")
     if t["ligament"].duplicated().any():
         raise AnatomyError(f"{t.attrs['path']}: duplicate ligament names {list(t.ligament[t.ligament.duplicated()])}")
     if segments is not None:

@@ -878,6 +878,18 @@ def table(structures: dict[str, Structure]) -> pd.DataFrame:
     return pd.DataFrame(rows).set_index("structure")
 
 
+def placement_order(ligs: pd.DataFrame, bones: dict[str, trimesh.Trimesh]) -> list:
+    """The ligament rows in the order they are placed, deepest first: the interosseous plugs, then the ``deep``
+    ligaments of the table (in a joint's wall, against a third bone), then the rest; within each, the closest
+    bones first (least vertex-to-vertex gap), so the longest spans come last. Ties keep the table's order."""
+    gaps = {}
+    for r in ligs.itertuples():
+        key = (r.bone_a, r.bone_b)
+        if key not in gaps:
+            gaps[key] = float(cKDTree(bones[r.bone_b].vertices).query(bones[r.bone_a].vertices)[0].min())
+    return sorted(ligs.itertuples(), key=lambda r: (r.side != "interosseous", not r.deep, gaps[(r.bone_a, r.bone_b)]))
+
+
 def build(bones: dict[str, trimesh.Trimesh], skin: trimesh.Trimesh, cut_point: np.ndarray, cut_normal: np.ndarray,
           body_weight_N: float, params: ConnectiveParams | None = None, overrides: pd.DataFrame | None = None,
           folder=None, strict: bool = True, verbose: bool = True,
@@ -928,13 +940,7 @@ def build(bones: dict[str, trimesh.Trimesh], skin: trimesh.Trimesh, cut_point: n
         if strict and failed:
             raise ConnectiveError(next(iter(failed.values())))
 
-    # deepest first: interosseous plugs, then straps between the closest bones, the longest spans last
-    gaps = {}
-    for r in ligs.itertuples():
-        key = (r.bone_a, r.bone_b)
-        if key not in gaps:
-            gaps[key] = float(cKDTree(bones[r.bone_b].vertices).query(bones[r.bone_a].vertices)[0].min())
-    order = sorted(ligs.itertuples(), key=lambda r: (r.side != "interosseous", gaps[(r.bone_a, r.bone_b)]))
+    order = placement_order(ligs, bones)
     # first the shapes that fit the tissue best: plugs and straps, then the fascia as straps (the most superficial
     # plantar layer: a strap under the sole needs the tissue above the skin's clearance), then the tendons (they
     # carry the loads; their insertion patches are reserved before any ligament); what found no clean strap is then

@@ -45,6 +45,32 @@ def test_a_table_naming_an_unknown_bone_is_refused_with_the_file_and_row(tmp_pat
         anatomy.ligaments(segs, tmp_path)
 
 
+def test_ligaments_are_placed_interosseous_first_then_deep_then_by_the_gap_between_their_bones(tmp_path):
+    # five boxes along x; bone "b<k>" starts k mm after "a" ends, so a ligament a–b<k> spans a k mm gap
+    a = trimesh.creation.box([2, 2, 2])
+    bones = {"a": a}
+    for k in (1, 2, 3, 4, 5):
+        bones[f"b{k}"] = trimesh.creation.box([2, 2, 2]).apply_translation([2 + k, 0, 0])
+    ligs = pd.DataFrame({"ligament": ["strap_gap1", "plug_gap5", "deep_gap4", "strap_gap3", "plug_gap2", "deep_gap3"],
+                         "bone_a": "a", "bone_b": ["b1", "b5", "b4", "b3", "b2", "b3"],
+                         "side": ["dorsal", "interosseous", "plantar", "dorsal", "interosseous", "lateral"],
+                         "deep": [False, False, True, False, False, True]})
+    order = [r.ligament for r in connective.placement_order(ligs, bones)]
+    assert order == ["plug_gap2", "plug_gap5", "deep_gap3", "deep_gap4", "strap_gap1", "strap_gap3"]
+    # the default table marks only the bifurcate's calcaneonavicular limb (the socket's lateral wall) as deep
+    assert list(anatomy.ligaments().query("deep").ligament) == ["bifurcate_calcaneonavicular"]
+    # a patient's table without the column places no ligament early; one with another value is refused by name
+    src = (anatomy.paths.DATA / "anatomy" / "ligaments.csv").read_text().splitlines()
+    head = src[0].split(",")
+    at = head.index("deep")
+    rows = [line.split(",") for line in src]
+    (tmp_path / "ligaments.csv").write_text("\n".join(",".join(r[:at] + r[at + 1:]) for r in rows) + "\n")
+    assert not anatomy.ligaments(None, tmp_path).deep.any()
+    (tmp_path / "ligaments.csv").write_text("\n".join(src).replace(",30,false,false,", ",30,false,maybe,", 1) + "\n")
+    with pytest.raises(anatomy.AnatomyError, match=r"ligaments.csv: column 'deep' must be true or false.*maybe"):
+        anatomy.ligaments(None, tmp_path)
+
+
 def test_directions_are_unit_vectors_of_the_frame():
     axes = frame.FootAxes(np.zeros(3), np.array([0.0, 0, 1]), np.array([0.0, 1, 0]), np.array([-1.0, 0, 0]))
     assert np.allclose(anatomy.direction(axes, "dorsal"), [0, 0, 1])
