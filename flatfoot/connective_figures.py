@@ -1,5 +1,5 @@
 """Figures of chapter 2: Fig. 2 (structures on the bones, coloured by type), the tendon lines of action, the
-bones' crowding and close views of the rim plugs."""
+bones' crowding and close views of the rim plugs and the deep ligaments."""
 
 from __future__ import annotations
 
@@ -98,26 +98,63 @@ def rim_plugs(ct: ConnectiveTissue, bones: dict[str, trimesh.Trimesh], path: str
     """One panel per rim plug, ``view_mm`` across: the plug (red) between its two bones (translucent), seen from
     outside the joint, from the direction of the plug's centre away from the midpoint of its bones' centroids.
     Writes nothing and returns None where there is no rim plug."""
+    rims = [s for s in ct.structures.values() if s.shape == "rim"]
+    return _closeups(ct, bones, rims, path, title, view_mm) if rims else None
+
+
+def deep_ligaments(ct: ConnectiveTissue, bones: dict[str, trimesh.Trimesh], names, path: str | Path,
+                   title: str | None = None, view_mm: float = 45.0, near_mm: float = 3.0) -> Path | None:
+    """One panel per placed ligament of ``names`` (the table's ``deep`` ones), as :func:`rim_plugs` shows a rim plug,
+    with what it lies against: the other bones (light blue) and structures (their type's colour, translucent) that
+    come within ``near_mm`` of it. Writes nothing and returns None where none of them is placed."""
+    shown = [ct.structures[n] for n in names if n in ct.structures]
+    return _closeups(ct, bones, shown, path, title, view_mm, near_mm) if shown else None
+
+
+def lies_against(s, bones: dict[str, trimesh.Trimesh], structures: dict, near_mm: float) -> tuple[list[str], list]:
+    """The bones other than its own two, and the other structures, that come within ``near_mm`` of structure ``s``
+    (least distance from its vertices to their surfaces)."""
+    from .proximity import unsigned_distance  # noqa: PLC0415
+
+    x = s.mesh.vertices
+    against = [b for b, m in bones.items() if b not in s.bones and unsigned_distance(x, m).min() <= near_mm]
+    beside = [o for o in structures.values() if o.name != s.name and unsigned_distance(x, o.mesh).min() <= near_mm]
+    return against, beside
+
+
+def _closeups(ct: ConnectiveTissue, bones: dict[str, trimesh.Trimesh], shown: list, path: str | Path,
+              title: str | None, view_mm: float, near_mm: float | None = None) -> Path:
+    """A row of 380 × 420 panels, one per structure of ``shown`` (red) between its two bones (translucent),
+    ``view_mm`` across, seen from its centre's side away from the midpoint of its bones' centroids; with
+    ``near_mm``, the other bones and structures that come that close to it too (:func:`lies_against`), and the
+    bones among them count in that midpoint."""
     import pyvista as pv  # noqa: PLC0415
 
     from .proximity import polydata  # noqa: PLC0415
 
-    rims = [s for s in ct.structures.values() if s.shape == "rim"]
-    if not rims:
-        return None
-    plotter = pv.Plotter(shape=(1, len(rims)), off_screen=True, window_size=(380 * len(rims), 420), border=False)
-    for k, s in enumerate(rims):
+    plotter = pv.Plotter(shape=(1, len(shown)), off_screen=True, window_size=(380 * len(shown), 420), border=False)
+    for k, s in enumerate(shown):
         plotter.subplot(0, k)
         centre = s.mesh.vertices.mean(axis=0)
         for b in s.bones:
             plotter.add_mesh(polydata(bones[b]), color="whitesmoke", opacity=0.45, smooth_shading=True)
+        against, beside = lies_against(s, bones, ct.structures, near_mm) if near_mm is not None else ([], [])
+        for b in against:
+            plotter.add_mesh(polydata(bones[b]), color="lightsteelblue", opacity=0.35, smooth_shading=True)
+        for o in beside:
+            plotter.add_mesh(polydata(o.mesh), color=KIND_COLOURS[o.kind], opacity=0.3)
         plotter.add_mesh(polydata(s.mesh), color=KIND_COLOURS["ligament"])
-        out = centre - np.mean([bones[b].vertices.mean(axis=0) for b in s.bones], axis=0)
+        # seen from outside the bones around it: its own two and those it lies against
+        out = centre - np.mean([bones[b].vertices.mean(axis=0) for b in (*s.bones, *against)], axis=0)
         out /= np.linalg.norm(out)
         up = ct.axes.long if abs(out @ ct.axes.up) > 0.8 else ct.axes.up
         plotter.camera.focal_point = centre
         plotter.camera.position = centre + 4 * view_mm * out
         plotter.camera.up = up
         plotter.camera.view_angle = float(np.degrees(2 * np.arctan(view_mm / 2 / (4 * view_mm))))
-        plotter.add_text(f"{s.name.replace('_', ' ')}\n{s.length_mm:.1f} mm, {s.mesh.volume:.0f} mm³", font_size=8)
+        text = f"{s.name.replace('_', ' ')}\n{s.length_mm:.1f} mm, {s.mesh.volume:.0f} mm³"
+        if against or beside:  # short lines: the corner text shrinks to fit the panel's width
+            text += f"\nagainst: {', '.join(a.replace('_', ' ') for a in against) or 'no other bone'}"
+            text += f"\nand {len(beside)} structures (translucent)"
+        plotter.add_text(text, font_size=8)
     return render.finish(plotter, path, title, font_size=6)

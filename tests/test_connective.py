@@ -829,3 +829,29 @@ def test_the_rim_plug_figure_has_a_panel_per_rim_plug_with_the_plug_in_view(tmp_
     assert rgb.shape == (420, 2 * 380, 3)
     red = (rgb[..., 0] > 120) & (rgb[..., 1] < 80) & (rgb[..., 2] < 80)  # firebrick, shaded
     assert red[:, :380].sum() > 100 and red[:, 380:].sum() > 100  # each plug seen in its own panel (280, 288)
+
+
+def test_a_deep_ligament_is_shown_with_the_bones_and_structures_within_near_mm_of_it(tmp_path):
+    from PIL import Image as PILImage  # noqa: PLC0415
+
+    from flatfoot import connective_figures  # noqa: PLC0415
+
+    bones, axes, rims = _rim_plugs_on_blocks()
+    dorsal, plantar = rims["dorsal"][0], rims["plantar"][0]  # the dorsal one spans z 0 to 5, the plantar 0 to -5
+    far = dataclasses.replace(plantar, name="far", mesh=plantar.mesh.copy().apply_translation([0, 0, -20]))
+    bones = dict(bones, c=trimesh.creation.box([4, 4, 4]).apply_translation([0, -3, 9]),  # 2 mm above the dorsal one
+                 d=trimesh.creation.box([4, 4, 4]).apply_translation([0, 0, 30]))
+    structures = {s.name: s for s in (dorsal, plantar, far)}
+    against, beside = connective_figures.lies_against(dorsal, bones, structures, 3.0)
+    assert against == ["c"] and [o.name for o in beside] == ["plantar_rim"]
+    against, beside = connective_figures.lies_against(dorsal, bones, structures, 1.5)
+    assert against == [] and [o.name for o in beside] == ["plantar_rim"]
+    ct = connective.ConnectiveTissue(structures, axes, 1.0, pd.DataFrame(), {})
+    assert connective_figures.deep_ligaments(ct, bones, ["not_placed"], tmp_path / "none.png") is None
+    assert not (tmp_path / "none.png").exists()
+    path = connective_figures.deep_ligaments(ct, bones, ["dorsal_rim", "not_placed"], tmp_path / "deep.png", "credit")
+    with PILImage.open(path) as im:
+        rgb = np.asarray(im.convert("RGB")).astype(int)
+    assert rgb.shape == (420, 380, 3)  # one panel: the placed one
+    red = (rgb[..., 0] > 120) & (rgb[..., 1] < 80) & (rgb[..., 2] < 80)
+    assert red.sum() > 100
