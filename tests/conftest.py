@@ -41,6 +41,15 @@ def default_patient(default_dataset):
     return load_patient(DEFAULT_PATIENT)
 
 
+@pytest.fixture(scope="session")
+def default_paper_surfaces(default_patient):
+    """Chapter 1 of the paper profile on the default foot (the book's surfaces), computed once per session."""
+    from flatfoot import planning, surfaces  # noqa: PLC0415
+
+    return surfaces.prepare_surfaces(default_patient, planning.settings_from(paths.profile("paper")).surface,
+                                     verbose=False)
+
+
 @pytest.fixture
 def patient_copy(phantom_dir, tmp_path):
     """A fresh, writable copy of the phantom patient folder."""

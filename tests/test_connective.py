@@ -511,6 +511,29 @@ def phantom_tissue(phantom_surfaces):
     return ct
 
 
+@pytest.mark.slow
+def test_the_default_foot_gets_every_ligament_tendon_and_fascia_band_clean(default_patient, default_paper_surfaces,
+                                                                          tmp_path):
+    """Issue 4's first "done when": on the book's surfaces (chapter 1 at the paper profile, written and read back as
+    chapter 2 reads them) the rules place all 62 ligaments, 9 tendons and 6 fascia bands, none crossing a bone,
+    another structure or itself, all inside the skin, each ligament ending on exactly its two bones and within its
+    table's length bounds."""
+    from flatfoot import paths, planning, surfaces  # noqa: PLC0415
+
+    surfaces.save_prepared(default_paper_surfaces, tmp_path)
+    bones, skin, point, normal = surfaces.load_prepared(tmp_path)
+    params = planning.settings_from(paths.profile("paper")).connective
+    ct = connective.build(bones, skin, point, normal, default_patient.subject.body_weight_N, params, strict=False,
+                          verbose=False)
+    s, tab = ct.summary, ct.table
+    assert (s["n_ligaments"], s["n_tendons"], s["n_fascia_bands"]) == (62, 9, 6), s["failed"]
+    assert s["n_intersections"] == 0 and tab.closed.all() and tab.inside_skin.all()
+    for row in anatomy.ligaments(set(bones)).itertuples():
+        lig = ct.structures[row.ligament]
+        assert sorted(pt.bone for pt in lig.patches) == sorted((row.bone_a, row.bone_b)), row.ligament
+        assert float(row.length_min_mm) * ct.scale <= lig.length_mm <= float(row.length_max_mm) * ct.scale
+
+
 def test_phantom_structures_are_clean_and_attached_to_exactly_their_bones(phantom_surfaces, phantom_tissue):
     bones, skin, point, normal = phantom_surfaces
     ct = phantom_tissue

@@ -15,7 +15,6 @@ from flatfoot import paths, planning, surface_io, surfaces
 from flatfoot.patient import PatientError, UnitWarning, load_patient
 from flatfoot.repair import SurfaceError
 
-from conftest import in_background
 
 CI = surfaces.SurfaceParams(surface_node_budget=3000)
 
@@ -115,7 +114,7 @@ def _prepare(folder: str):
 
 
 @pytest.mark.slow
-def test_default_foot_moved_and_in_metres_matches_the_default_foot(default_patient, tmp_path):
+def test_default_foot_moved_and_in_metres_matches_the_default_foot(default_patient, default_paper_surfaces, tmp_path):
     """The default foot and a rotated, translated copy given in metres, at the paper profile: both meet every
     criterion of issue 3, with the same surfaces.
 
@@ -124,9 +123,7 @@ def test_default_foot_moved_and_in_metres_matches_the_default_foot(default_patie
     What remains is round-off, and simplification taking a surface one step finer in one pose than the other.
     """
     moved_folder = write_copy(default_patient, tmp_path / "moved_m", rigid(), unit="m", per_mm=1e-3)
-    pending = in_background(_prepare, str(moved_folder))  # the two runs side by side, one per core
-    base = surfaces.prepare_surfaces(default_patient, PAPER, verbose=False)
-    r = pending.result()
+    base, r = default_paper_surfaces, _prepare(str(moved_folder))
     for result in (base, r):
         checks = surfaces.acceptance(result, PAPER)
         assert checks["met"].all(), checks[~checks["met"]].to_string()
