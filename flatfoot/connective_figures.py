@@ -113,12 +113,19 @@ def deep_ligaments(ct: ConnectiveTissue, bones: dict[str, trimesh.Trimesh], name
 
 def lies_against(s, bones: dict[str, trimesh.Trimesh], structures: dict, near_mm: float) -> tuple[list[str], list]:
     """The bones other than its own two, and the other structures, that come within ``near_mm`` of structure ``s``
-    (least distance from its vertices to their surfaces)."""
+    (least distance from its vertices to their surfaces; surfaces whose bounding boxes stay farther away are not
+    measured)."""
+    from .intersect import box_meets  # noqa: PLC0415
     from .proximity import unsigned_distance  # noqa: PLC0415
 
     x = s.mesh.vertices
-    against = [b for b, m in bones.items() if b not in s.bones and unsigned_distance(x, m).min() <= near_mm]
-    beside = [o for o in structures.values() if o.name != s.name and unsigned_distance(x, o.mesh).min() <= near_mm]
+    lo, hi = x.min(axis=0), x.max(axis=0)
+
+    def near(mesh: trimesh.Trimesh) -> bool:
+        return box_meets(mesh, lo, hi, near_mm) and unsigned_distance(x, mesh).min() <= near_mm
+
+    against = [b for b, m in bones.items() if b not in s.bones and near(m)]
+    beside = [o for o in structures.values() if o.name != s.name and near(o.mesh)]
     return against, beside
 
 
