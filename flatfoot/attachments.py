@@ -57,6 +57,11 @@ class Obstacles:
         self._trees[name] = (tree, V, F)
         self.version += 1
 
+    def remove(self, name: str) -> None:
+        """Take a surface out again (a structure lifted to make room for another)."""
+        del self.meshes[name], self._trees[name], self.shared[name]
+        self.version += 1
+
     def near(self, lo: np.ndarray, hi: np.ndarray, margin: float = 0.0) -> list[trimesh.Trimesh]:
         """The surfaces whose bounding boxes meet the box [lo, hi] grown by ``margin``."""
         return [m for m in self.meshes.values() if box_meets(m, lo, hi, margin)]

@@ -59,6 +59,7 @@ class ConnectiveParams:
     min_facing_cos: float = 0.3  #: patch faces face the side direction at least this much (normal · n)
     min_patch_separation_mm: float = 8.0  #: a strap's two attachment vertices lie this far apart across n
     band_attempts: int = 8  #: where no strap is clean: round-band placements tried per band radius
+    rip_up_neighbours: int = 4  #: last, a missing ligament may lift each of this many placed ones nearest its joint
     cap_margin_mm: float = 2.0  #: no attachment on bone faces this close to the shank cut (the caps are the skin's)
     tendon: routing.RouteParams = field(default_factory=lambda: routing.RouteParams(max_ring_spacing_mm=12.0))
     band: routing.RouteParams = field(default_factory=lambda: routing.RouteParams(
@@ -361,6 +362,11 @@ class _Placer:
         for pt in patches:
             self.used[pt.bone][pt.faces] = True
 
+    def release(self, patches: list[Patch]) -> None:
+        """Free the faces of a lifted structure's patches (no two structures share a face, so they were free)."""
+        for pt in patches:
+            self.used[pt.bone][pt.faces] = False
+
     def override(self, name: str, end: str, bone: str, cand: np.ndarray) -> int | None:
         """The candidate vertex nearest to a patient's explicit attachment point for (structure, end), if any."""
         point = self.overrides.get((name, end))
@@ -492,6 +498,34 @@ def _ligament(row, placer: _Placer, shape: str = "strap") -> Structure:
         return make
 
     return placer.first_clean(name, [attempt(va, vb) for va, vb in pairs])
+
+
+def _thinned(row, placer: _Placer) -> Structure:
+    """A ligament of the table as a strap of ``min_thickness_fraction`` of its table thickness (the thinnest a strap
+    may become under thin skin)."""
+    f = placer.p.min_thickness_fraction
+    s = _ligament(row._replace(thickness_mm=float(row.thickness_mm) * f), placer)
+    s.thickness_fraction = f
+    return s
+
+
+def _ladder(row, placer: _Placer) -> tuple[Structure, str]:
+    """A ligament placed by the shapes :func:`build` tries in turn: plug (interosseous) or strap, round band, thinned
+    strap (:func:`_thinned`), rim plug. The first clean one, and why the shapes before it were not ('' for the
+    first); raises :class:`ConnectiveError` with every shape's reason where none is."""
+    if row.side == "interosseous":
+        return _ligament(row, placer), ""
+    f = placer.p.min_thickness_fraction
+    reasons: list[str] = []
+    for how, make in (("as a strap", lambda: _ligament(row, placer)),
+                      ("as a round band", lambda: _ligament(row, placer, "band")),
+                      (f"as a strap of {f:g} × its thickness", lambda: _thinned(row, placer)),
+                      (f"as a plug at the joint's {row.side} rim", lambda: _ligament(row, placer, "rim"))):
+        try:
+            return make(), "; ".join(reasons)
+        except ConnectiveError as exc:
+            reasons.append(f"{how}: {exc}")
+    raise ConnectiveError("; ".join(reasons))
 
 
 def _rim_toward(side: np.ndarray, toward: np.ndarray | None) -> np.ndarray:
@@ -878,6 +912,96 @@ def table(structures: dict[str, Structure]) -> pd.DataFrame:
     return pd.DataFrame(rows).set_index("structure")
 
 
+def _joint_site(xa: np.ndarray, xb: np.ndarray, n: np.ndarray, reach: float) -> np.ndarray:
+    """Where a ligament on side ``n`` of the joint between two bones (vertices ``xa``, ``xb``) lies: the midpoint
+    of each bone's vertex farthest toward ``n`` among those within ``reach`` of their closest approach to the
+    other bone."""
+    da, db = cKDTree(xb).query(xa)[0], cKDTree(xa).query(xb)[0]
+    gap = min(da.min(), db.min())
+    ia, ib = np.flatnonzero(da <= gap + reach), np.flatnonzero(db <= gap + reach)
+    return 0.5 * (xa[ia[np.argmax(xa[ia] @ n)]] + xb[ib[np.argmax(xb[ib] @ n)]])
+
+
+def _fascia_course(row, placer: _Placer, step_mm: float = 2.0) -> np.ndarray:
+    """Points every ``step_mm`` along the straight line a fascia band runs: from its origin lane at the tuberosity
+    (as :func:`_fascia` finds it) to the lowest vertex of its insertion bone."""
+    axes, scale = placer.axes, placer.scale
+    xa, xb = placer.bones[row.origin_bone].vertices, placer.bones[row.insertion_bone].vertices
+    tip = xa[np.argmax(xa @ anatomy.direction(axes, row.origin_extreme))]
+    start = tip + float(row.origin_offset_medial_mm) * scale * axes.medial
+    end = xb[np.argmin(xb @ axes.up)]
+    k = max(2, int(np.ceil(np.linalg.norm(end - start) / (step_mm * scale))) + 1)
+    return start + np.linspace(0.0, 1.0, k)[:, None] * (end - start)
+
+
+def _fascia_ladder(row, placer: _Placer) -> tuple[Structure, str]:
+    """A fascia band placed as :func:`build` tries it: strap, then round band; as :func:`_ladder`."""
+    try:
+        return _fascia(row, placer), ""
+    except ConnectiveError as exc:
+        why = f"as a strap: {exc}"
+    try:
+        return _fascia(row, placer, "band"), why
+    except ConnectiveError as exc:
+        raise ConnectiveError(f"{why}; as a round band: {exc}") from None
+
+
+def _rip_up(name: str, place, site: np.ndarray, bones: set | None, rows: dict, out: dict[str, Structure],
+            placer: _Placer, obstacles: Obstacles, k: int, log=lambda msg: None):
+    """Place the missing structure ``name`` (``place()``: its structure and why its earlier shapes failed, or
+    ConnectiveError) by lifting one of the ``k`` placed ligaments (not interosseous plugs; with ``bones``, only those
+    on one of them) whose centre lines pass nearest the points ``site``, nearest first, and placing the lifted one
+    again after it (:func:`_ladder`, its row in ``rows``). The first swap where both are placed is kept:
+    ``((new structure, why), (the lifted one placed again, why), the lifted one's shape before)``; None where no
+    swap works, with ``out``, the obstacles and the used faces as they were. ``log`` is told each try's outcome."""
+    tree = cKDTree(np.atleast_2d(site))
+    near = sorted((float(tree.query(s.centreline)[0].min()), n) for n, s in out.items()
+                  if s.kind == "ligament" and s.shape != "plug" and (bones is None or bones & set(s.bones)))
+
+    def lift(what: str) -> Structure:
+        s = out.pop(what)
+        obstacles.remove(what)
+        placer.release(s.patches)
+        return s
+
+    def put(s: Structure) -> None:  # the patches are committed already (first_clean) or again here
+        out[s.name] = s
+        obstacles.add(s.name, s.mesh, s.patch_ranges)
+        placer.commit(s.patches)
+
+    for _, other in near[:k]:
+        old = lift(other)
+        try:
+            new = place()
+        except ConnectiveError:
+            put(old)
+            log(f"{name}: no room with {other} lifted")
+            continue
+        put(new[0])
+        try:
+            again = _ladder(rows[other], placer)
+        except ConnectiveError:
+            lift(name)
+            put(old)
+            log(f"{name}: placed with {other} lifted, but {other} then finds no room")
+            continue
+        put(again[0])
+        log(f"{name}: placed as a {new[0].shape} with {other} lifted ({old.shape}) and placed again as a "
+            f"{again[0].shape}")
+        return new, again, old.shape
+    return None
+
+
+def _rip_up_ligament(row, rows: dict, out: dict[str, Structure], placer: _Placer, obstacles: Obstacles, k: int,
+                     log=lambda msg: None):
+    """:func:`_rip_up` for the missing ligament ``row``: among the ligaments on its two bones, nearest its site on
+    the joint (:func:`_joint_site`), placed by :func:`_ladder`."""
+    a, b = row.bone_a, row.bone_b
+    site = _joint_site(placer.bones[a].vertices, placer.bones[b].vertices,
+                       anatomy.direction(placer.axes, row.side), placer.p.max_plug_gap_mm * placer.scale)
+    return _rip_up(row.ligament, lambda: _ladder(row, placer), site, {a, b}, rows, out, placer, obstacles, k, log)
+
+
 def placement_order(ligs: pd.DataFrame, bones: dict[str, trimesh.Trimesh]) -> list:
     """The ligament rows in the order they are placed, deepest first: the interosseous plugs, then the ``deep``
     ligaments of the table (in a joint's wall, against a third bone), then the rest; within each, the closest
@@ -970,11 +1094,10 @@ def build(bones: dict[str, trimesh.Trimesh], skin: trimesh.Trimesh, cut_point: n
     thinned: dict[str, str] = {}  #: why each thinned strap found no placement at its table thickness
     for row in order:
         if row.ligament in failed and row.side != "interosseous":
-            f, why = p.min_thickness_fraction, failed[row.ligament]
-            thin = add(row.ligament, _ligament, row._replace(thickness_mm=float(row.thickness_mm) * f), placer,
-                       how=f"as a strap of {f:g} × its thickness")
-            if thin is not None:
-                thin.thickness_fraction, thinned[row.ligament] = f, why
+            why = failed[row.ligament]
+            if add(row.ligament, _thinned, row, placer, how=f"as a strap of {p.min_thickness_fraction:g} × its "
+                                                               "thickness"):
+                thinned[row.ligament] = why
     # last of all, what is still missing as a rim plug: fibres across the joint gap at its rim on the ligament's side,
     # for a joint whose surface on that side is taken or lies under too little tissue (the midfoot's crowded bones).
     # Shorter than the ligament it stands for (it spans the gap, not the joint's outside); placed last, so it changes
@@ -985,6 +1108,37 @@ def build(bones: dict[str, trimesh.Trimesh], skin: trimesh.Trimesh, cut_point: n
             why = failed[row.ligament]
             if add(row.ligament, _ligament, row, placer, "rim", how=f"as a plug at the joint's {row.side} rim"):
                 rims[row.ligament] = why
+    # last of all, each ligament or fascia band still missing may take the room of a placed ligament near it
+    # ("rip-up and re-place", as in wire routing): that one is lifted, the missing one placed by the shapes above in
+    # turn, then the lifted one placed again the same way. Kept only where both are placed, else undone exactly; so
+    # every structure stays clean of all the others and no count falls. Operated feet lost a ligament to a
+    # neighbour placed first that had room elsewhere (chapter 7).
+    swaps: dict[str, list[str]] = {}  #: each structure placed by lifting a ligament: that one, its shape before
+    by_name, k = {row.ligament: row for row in order}, p.rip_up_neighbours
+
+    def record(done) -> None:
+        if done is None:
+            return
+        (s_new, _), (s_old, why_old), shape_before = done
+        swaps[s_new.name] = [s_old.name, shape_before]
+        for s_, why in ((s_new, failed.pop(s_new.name)), (s_old, why_old)):
+            thinned.pop(s_.name, None), rims.pop(s_.name, None)
+            if s_.thickness_fraction < 1:
+                thinned[s_.name] = why
+            if s_.shape == "rim":
+                rims[s_.name] = why
+
+    def log(msg: str) -> None:
+        _log(msg, t0, verbose)
+
+    for row in order:
+        if k > 0 and row.ligament in failed and row.side != "interosseous":
+            record(_rip_up_ligament(row, by_name, out, placer, obstacles, k, log))
+    for row in fas.itertuples():  # a band lifts any ligament near its course (it runs under the bones)
+        if k > 0 and row.band in failed:
+            record(_rip_up(row.band, lambda row=row: _fascia_ladder(row, placer), _fascia_course(row, placer), None,
+                           by_name, out, placer, obstacles, k, log))
+    _log(f"{len(swaps)} placed by lifting a ligament", t0, verbose)
     give_up()
     out = {name: out[name] for name in list(ligs.ligament) + list(tens.tendon) + list(fas.band) if name in out}
     _log("round bands, thinner straps and rim plugs", t0, verbose)
@@ -1009,6 +1163,8 @@ def build(bones: dict[str, trimesh.Trimesh], skin: trimesh.Trimesh, cut_point: n
         "thinned": thinned,
         "n_rim_plugs": len(rims),
         "rim_plugs": rims,
+        "n_swaps": len(swaps),
+        "swaps": swaps,
         "failed": failed,
         "connective_time_s": time.perf_counter() - t0,
     }

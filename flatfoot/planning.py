@@ -208,8 +208,8 @@ def run_variant(patient_folder, variant: Variant, settings: Settings, folder, re
         structures, tendons = connective.load_saved(paths.run_dir(p.id, "02_connective_tissue", src))
         mesh = volume_io.load(paths.run_dir(p.id, "03_volume_mesh", src))
         n_structures = len(structures)
-        failed = json.loads((paths.run_dir(p.id, "02_connective_tissue", src) / "summary.json").read_text()
-                            ).get("failed_structures", "")
+        ch2 = json.loads((paths.run_dir(p.id, "02_connective_tissue", src) / "summary.json").read_text())
+        failed, swapped = ch2.get("failed_structures", ""), ch2.get("swapped_structures", "")
         times["time_reused_s"] = time.perf_counter() - t
     else:
         with _step(variant, "the operation and chapter 1 (surfaces)"):
@@ -228,6 +228,7 @@ def run_variant(patient_folder, variant: Variant, settings: Settings, folder, re
             structures, tendons = connective.load_saved(folder / "02_connective_tissue")
         n_structures = len(structures)
         failed = ", ".join(ct.summary["failed"]) or "none"
+        swapped = ", ".join(ct.summary["swaps"]) or "none"
         times["time_connective_s"] = time.perf_counter() - t
         t = time.perf_counter()
         axes_b = frame.plantar_frame(bones)
@@ -244,7 +245,8 @@ def run_variant(patient_folder, variant: Variant, settings: Settings, folder, re
         sm, final, hist, missing = flatfoot_run(mesh, tendons, W, axes, settings.standing)
         row.update(variant_figures(sm, mesh, bones, final, hist, tendons, axes))
     row.update({"n_nodes": int(len(mesh.nodes_mm)), "n_tets": int(len(mesh.tets)), "n_structures": n_structures,
-                "failed_structures": failed, "ptt_factors_not_applied": ", ".join(missing) or "none"})
+                "failed_structures": failed, "swapped_structures": swapped,
+                "ptt_factors_not_applied": ", ".join(missing) or "none"})
     times["time_standing_s"] = time.perf_counter() - t
     row.update(times)
     row["time_total_s"] = float(sum(times.values()))
@@ -320,6 +322,7 @@ def settings_from(profile: dict) -> Settings:
                                        keep_phalanges_separate=bool(g("keep_phalanges_separate")),
                                        carve_spacing_mm=g("carve_spacing_mm")),
         connective=replace(rules, attempts=int(g("attempts", rules.attempts)),
+                           rip_up_neighbours=int(g("rip_up_neighbours", rules.rip_up_neighbours)),
                            min_patch_separation_mm=g("min_patch_separation_mm", rules.min_patch_separation_mm),
                            clearance_mm=g("clearance_mm", rules.clearance_mm)),
         mesh=volume.MeshParams(radius_edge=g("volume_radius_edge"), min_dihedral_deg=g("volume_min_dihedral_deg"),

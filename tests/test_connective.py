@@ -11,7 +11,7 @@ import trimesh
 
 from flatfoot import anatomy, attachments, connective, frame, intersect, lofts, routing
 
-from conftest import in_background
+from conftest import DEFAULT_PATIENT, in_background
 
 
 def _rotation(deg: float, axis) -> np.ndarray:
@@ -182,10 +182,10 @@ def test_ranked_pairs_put_the_closest_first_and_respect_the_separation():
 # ---------------------------------------------------------------- a strap and a route on boxes
 
 
-def _two_blocks(gap: float = 1.0):
-    a = trimesh.creation.box(extents=[20, 12, 10])
+def _two_blocks(gap: float = 1.0, width_y: float = 12.0):
+    a = trimesh.creation.box(extents=[20, width_y, 10])
     a.apply_translation([-10 - gap / 2, 0, 0])
-    b = trimesh.creation.box(extents=[20, 12, 10])
+    b = trimesh.creation.box(extents=[20, width_y, 10])
     b.apply_translation([10 + gap / 2, 0, 0])
     return {name: trimesh.remesh.subdivide_to_size(m.vertices, m.faces, 3.0) for name, m in (("a", a), ("b", b))}
 
@@ -295,6 +295,94 @@ def test_where_no_strap_fits_a_rim_plug_crosses_the_joint_gap_at_its_rim_on_the_
         assert np.isclose(s.length_mm, 1.0, atol=1e-9)  # it spans the gap
         centres[side] = s.centreline.mean(axis=0)
     assert centres["dorsal"][2] > 2.0 and np.allclose(centres["plantar"] * [1, 1, -1], centres["dorsal"], atol=1e-9)
+
+
+def _crowded_joint(short_max_mm: float = 12.0, long_max_mm: float = 40.0):
+    """Two blocks 8 mm wide across a 1 mm gap, the gap filled by an interosseous plug (``wall``), and a dorsal
+    strap ``long`` (bound ``long_max_mm``) placed first at the joint, where only one 6 mm strap fits across the
+    blocks' top; ``short`` (bound ``short_max_mm``) then finds no room."""
+    import collections  # noqa: PLC0415
+
+    bones = {k: trimesh.Trimesh(*v) for k, v in _two_blocks(width_y=8.0).items()}
+    axes = frame.FootAxes(np.zeros(3), np.array([0.0, 0, 1]), np.array([1.0, 0, 0]), np.array([0.0, 1, 0]))
+    obstacles = attachments.Obstacles(bones)
+    placer = connective._Placer(bones, trimesh.creation.box(extents=[80, 50, 50]), axes, obstacles,
+                                connective.ConnectiveParams(), 1.0)
+    Row = collections.namedtuple("Row", "ligament bone_a bone_b side toward width_mm thickness_mm length_min_mm "
+                                        "length_max_mm")
+    rows = {r.ligament: r for r in (Row("wall", "a", "b", "interosseous", "", 30, 1, 0.5, 8),
+                                    Row("long", "a", "b", "dorsal", "", 6, 2, 1, long_max_mm),
+                                    Row("short", "a", "b", "dorsal", "", 6, 2, 1, short_max_mm))}
+    out = {}
+    for name in ("wall", "long"):
+        s = connective._ligament(rows[name], placer)
+        out[name] = s
+        obstacles.add(name, s.mesh, s.patch_ranges)
+    return bones, placer, obstacles, rows, out
+
+
+def test_a_missing_ligament_takes_the_room_of_a_neighbour_that_finds_room_elsewhere():
+    """Rip-up and re-place: ``short`` fits only where ``long`` was put first (every other pair of attachments is
+    farther apart than its 12 mm bound, and the plug fills the gap, so no rim plug). With ``long`` lifted it is
+    placed there, and ``long`` is placed again farther from the joint, within its 40 mm; both clean, crossing
+    neither each other nor the plug, and the faces marked used are exactly those of the three structures' patches."""
+    bones, placer, obstacles, rows, out = _crowded_joint()
+    first = out["long"]
+    assert first.length_mm <= 12.0
+    with pytest.raises(connective.ConnectiveError, match=r"as a strap: short: .* over its length bound of 12 mm.*"
+                                                         r"as a plug at the joint's dorsal rim: short: no faces of a"):
+        connective._ladder(rows["short"], placer)
+    (short, _), (long_, why), before = connective._rip_up_ligament(rows["short"], rows, out, placer, obstacles, 4)
+    assert set(out) == {"wall", "long", "short"} and out["short"] is short and out["long"] is long_
+    assert short.shape == long_.shape == before == "strap" and why == ""
+    assert short.length_mm <= 12.0 < long_.length_mm <= 40.0
+    assert long_.mesh is not first.mesh and set(obstacles.meshes) == {"a", "b", "wall", "long", "short"}
+    for s in out.values():
+        others = [m for n, m in obstacles.meshes.items() if n != s.name]
+        assert intersect.crossing_faces(connective._free_part(s), others) == 0, s.name
+    for bone in bones:
+        faces = [pt.faces for s in out.values() for pt in s.patches if pt.bone == bone]
+        assert np.array_equal(np.flatnonzero(placer.used[bone]), np.unique(np.concatenate(faces)))
+
+
+def test_a_swap_that_leaves_the_lifted_ligament_without_room_is_undone_exactly():
+    """With ``long`` bound to 12 mm too, ``short`` can take its place but ``long`` then finds none: the swap is
+    undone, leaving the same structures (the same objects), obstacles and used faces as before."""
+    bones, placer, obstacles, rows, out = _crowded_joint(long_max_mm=12.0)
+    before = dict(out), {b: u.copy() for b, u in placer.used.items()}, dict(obstacles.meshes)
+    log = []
+    assert connective._rip_up_ligament(rows["short"], rows, out, placer, obstacles, 4, log.append) is None
+    assert log == ["short: placed with long lifted, but long then finds no room"]
+    assert out == before[0] and all(out[n] is before[0][n] for n in out)
+    assert all(np.array_equal(placer.used[b], before[1][b]) for b in bones)
+    assert obstacles.meshes.keys() == before[2].keys() and all(obstacles.meshes[n] is before[2][n]
+                                                               for n in before[2])
+    assert connective._rip_up_ligament(rows["short"], rows, out, placer, obstacles, 0) is None  # no neighbour to lift
+
+
+def test_a_fascia_bands_course_runs_straight_from_its_origin_lane_to_the_lowest_point_of_its_insertion_bone():
+    """The points a missing fascia band's neighbours are measured from: from the origin bone's extreme vertex toward
+    ``origin_extreme`` moved ``origin_offset_medial_mm`` medially, to the insertion bone's lowest vertex, evenly
+    spaced at most 2 mm apart."""
+    import collections  # noqa: PLC0415
+
+    heel = trimesh.creation.box(extents=[20, 20, 10])
+    heel.apply_translation([-20, 0, 0])
+    toe = trimesh.creation.icosphere(subdivisions=2, radius=4.0)
+    toe.apply_translation([40, 3, -2])
+    bones = {"heel": heel, "toe": toe}
+    axes = frame.FootAxes(np.zeros(3), np.array([0.0, 0, 1]), np.array([1.0, 0, 0]), np.array([0.0, 1, 0]))
+    placer = connective._Placer(bones, trimesh.creation.box(extents=[200, 80, 80]), axes,
+                                attachments.Obstacles(bones), connective.ConnectiveParams(), 1.0)
+    Row = collections.namedtuple("Row", "band origin_bone origin_extreme origin_offset_medial_mm insertion_bone")
+    course = connective._fascia_course(Row("slip", "heel", "posterior", 5.0, "toe"), placer)
+    assert np.isclose(course[0, 0], -30.0) and np.isclose(course[0, 1], heel.vertices[
+        np.argmax(-heel.vertices[:, 0]), 1] + 5.0)
+    assert np.isclose(course[-1, 2], toe.vertices[:, 2].min()) and np.isclose(course[-1, 0], 40.0, atol=4.0)
+    steps = np.linalg.norm(np.diff(course, axis=0), axis=1)
+    assert np.allclose(steps, steps[0]) and steps[0] <= 2.0 and len(course) >= 3
+    direction = (course[-1] - course[0]) / np.linalg.norm(course[-1] - course[0])
+    assert np.allclose(np.cross(course - course[0], direction), 0.0, atol=1e-9)  # on the straight line
 
 
 def _bar_strap(**params):
@@ -511,13 +599,39 @@ def phantom_tissue(phantom_surfaces):
     return ct
 
 
+def _operated_foot(variant_name: str, folder: str):
+    """Chapters 1 and 2 of the paper profile on the default foot operated as ``variant_name`` of
+    data/surgical_variants.csv, as chapter 7 runs them (the surfaces written and read back): chapter 2's summary and
+    table, its scale, each structure's patch bones and the bone names."""
+    from flatfoot import paths, planning, surfaces  # noqa: PLC0415
+    from flatfoot.patient import load_patient  # noqa: PLC0415
+
+    settings = planning.settings_from(paths.profile("paper"))
+    variant = next(v for v in planning.variants() if v.name == variant_name)
+    patient = load_patient(DEFAULT_PATIENT)
+    prepared = surfaces.prepare_surfaces(patient, settings.surface, verbose=False, edit=planning.edit_for(variant))
+    surfaces.save_prepared(prepared, folder)
+    bones, skin, point, normal = surfaces.load_prepared(folder)
+    ct = connective.build(bones, skin, point, normal, patient.subject.body_weight_N, settings.connective,
+                          strict=False, verbose=False)
+    ends = {n: sorted(pt.bone for pt in s.patches) for n, s in ct.structures.items()}
+    return ct.summary, ct.table, ct.scale, ends, set(bones)
+
+
+@pytest.fixture(scope="session")
+def operated_foot_tissue(default_dataset, tmp_path_factory):
+    """:func:`_operated_foot` for the 6 mm lateral column lengthening, in a second process from the moment a test
+    first asks for it (the default foot's test below asks first, so the two feet are built side by side)."""
+    return in_background(_operated_foot, "lcl_6", str(tmp_path_factory.mktemp("lcl_6")))
+
+
 @pytest.mark.slow
-def test_the_default_foot_gets_every_ligament_tendon_and_fascia_band_clean(default_patient, default_paper_surfaces,
-                                                                          tmp_path):
+def test_the_default_foot_gets_every_ligament_tendon_and_fascia_band_clean(operated_foot_tissue, default_patient,
+                                                                          default_paper_surfaces, tmp_path):
     """Issue 4's first "done when": on the book's surfaces (chapter 1 at the paper profile, written and read back as
     chapter 2 reads them) the rules place all 62 ligaments, 9 tendons and 6 fascia bands, none crossing a bone,
     another structure or itself, all inside the skin, each ligament ending on exactly its two bones and within its
-    table's length bounds."""
+    table's length bounds. (It asks for ``operated_foot_tissue`` first so that the operated foot is built beside it.)"""
     from flatfoot import paths, planning, surfaces  # noqa: PLC0415
 
     surfaces.save_prepared(default_paper_surfaces, tmp_path)
@@ -532,6 +646,23 @@ def test_the_default_foot_gets_every_ligament_tendon_and_fascia_band_clean(defau
         lig = ct.structures[row.ligament]
         assert sorted(pt.bone for pt in lig.patches) == sorted((row.bone_a, row.bone_b)), row.ligament
         assert float(row.length_min_mm) * ct.scale <= lig.length_mm <= float(row.length_max_mm) * ct.scale
+
+
+@pytest.mark.slow
+def test_an_operated_foot_gets_every_ligament_tendon_and_fascia_band_clean(operated_foot_tissue):
+    """Issue 4's second "done when", on other bones: the default foot after a 6 mm lateral column lengthening
+    (chapter 7's calcaneus cut, graft and rebuilt surface, then chapter 1) gets all 62 ligaments, 9 tendons and 6
+    fascia bands from the same rules, clean, each ligament on exactly its two bones and within its length bounds.
+    Placed greedily it had 60: the tibiocalcaneal and tibionavicular found room only by lifting a ligament placed
+    before them (rip-up and re-place)."""
+    summary, tab, scale, ends, segs = operated_foot_tissue.result()
+    assert (summary["n_ligaments"], summary["n_tendons"], summary["n_fascia_bands"]) == (62, 9, 6), summary["failed"]
+    assert summary["n_intersections"] == 0 and tab.closed.all() and tab.inside_skin.all()
+    for row in anatomy.ligaments(segs).itertuples():
+        assert ends[row.ligament] == sorted((row.bone_a, row.bone_b)), row.ligament
+        assert float(row.length_min_mm) * scale <= tab.length_mm[row.ligament] <= float(row.length_max_mm) * scale
+    for name, (lifted, _) in summary["swaps"].items():  # a swap keeps both: the one placed and the one lifted
+        assert name in tab.index and lifted in tab.index
 
 
 def test_phantom_structures_are_clean_and_attached_to_exactly_their_bones(phantom_surfaces, phantom_tissue):
