@@ -1108,6 +1108,7 @@ def build(bones: dict[str, trimesh.Trimesh], skin: trimesh.Trimesh, cut_point: n
             why = failed[row.ligament]
             if add(row.ligament, _ligament, row, placer, "rim", how=f"as a plug at the joint's {row.side} rim"):
                 rims[row.ligament] = why
+    _log("round bands, thinner straps and rim plugs", t0, verbose)
     # last of all, each ligament or fascia band still missing may take the room of a placed ligament near it
     # ("rip-up and re-place", as in wire routing): that one is lifted, the missing one placed by the shapes above in
     # turn, then the lifted one placed again the same way. Kept only where both are placed, else undone exactly; so
@@ -1141,7 +1142,6 @@ def build(bones: dict[str, trimesh.Trimesh], skin: trimesh.Trimesh, cut_point: n
     _log(f"{len(swaps)} placed by lifting a ligament", t0, verbose)
     give_up()
     out = {name: out[name] for name in list(ligs.ligament) + list(tens.tendon) + list(fas.band) if name in out}
-    _log("round bands, thinner straps and rim plugs", t0, verbose)
     checks = check(out, bones, skin)
     tab = table(out).join(checks)
     _log("checked", t0, verbose)
