@@ -215,8 +215,10 @@ def run_variant(patient_folder, variant: Variant, settings: Settings, folder, re
         with _step(variant, "the operation and chapter 1 (surfaces)"):
             prepared = surfaces.prepare_surfaces(p, settings.surface, verbose, edit=edit_for(variant))
             surfaces.save_prepared(prepared, folder / "01_surface_meshes")
-        bones, skin = prepared.bones, prepared.skin
-        cut_point, cut_normal = prepared.cut.plane_point, prepared.cut.plane_normal
+        # read back, as the book's chapter 2 reads chapter 1's files, so that a variant's structures are those its
+        # saved surfaces give: placed from memory (bones in the segments' order, the shank-cut plane unrounded; the
+        # files round it to 1e-9 mm) 4-5 structures of MCO 4, MCO 12 and LCL 10 differed, MCO 4's lateral band too
+        bones, skin, cut_point, cut_normal = surfaces.load_prepared(folder / "01_surface_meshes")
         times["time_surfaces_s"] = time.perf_counter() - t
         t = time.perf_counter()
         override = Path(patient_folder) / "attachments.csv"
