@@ -59,7 +59,7 @@ class ConnectiveParams:
     min_facing_cos: float = 0.3  #: patch faces face the side direction at least this much (normal · n)
     min_patch_separation_mm: float = 8.0  #: a strap's two attachment vertices lie this far apart across n
     band_attempts: int = 8  #: where no strap is clean: round-band placements tried per band radius
-    rip_up_neighbours: int = 4  #: last, a missing ligament may lift each of this many placed ones nearest its joint
+    rip_up_neighbours: int = 4  #: last, a missing ligament or fascia band lifts up to this many ligaments near it
     cap_margin_mm: float = 2.0  #: no attachment on bone faces this close to the shank cut (the caps are the skin's)
     tendon: routing.RouteParams = field(default_factory=lambda: routing.RouteParams(max_ring_spacing_mm=12.0))
     band: routing.RouteParams = field(default_factory=lambda: routing.RouteParams(
