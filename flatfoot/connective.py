@@ -1123,7 +1123,8 @@ def build(bones: dict[str, trimesh.Trimesh], skin: trimesh.Trimesh, cut_point: n
         (s_new, _), (s_old, why_old), shape_before = done
         swaps[s_new.name] = [s_old.name, shape_before]
         for s_, why in ((s_new, failed.pop(s_new.name)), (s_old, why_old)):
-            thinned.pop(s_.name, None), rims.pop(s_.name, None)
+            thinned.pop(s_.name, None)
+            rims.pop(s_.name, None)
             if s_.thickness_fraction < 1:
                 thinned[s_.name] = why
             if s_.shape == "rim":
