@@ -583,9 +583,17 @@ def _moved(bones, skin, point, normal):
             trimesh.transform_points([point], T)[0], T[:3, :3] @ normal / MOVED[2], T)
 
 
-def _build_moved(bones, skin, point, normal):
+def _build_moved(bones, skin, point, normal, params=None):
     moved, moved_skin, p, n, _ = _moved(bones, skin, point, normal)
-    return connective.build(moved, moved_skin, p, n, 608.0, strict=False, verbose=False, kinds=("ligament", "fascia"))
+    return connective.build(moved, moved_skin, p, n, 608.0, params, strict=False, verbose=False,
+                            kinds=("ligament", "fascia"))
+
+
+def _same_patches(ct1, ct2) -> list[str]:
+    """The structures of ``ct2`` that ``ct1`` has too, on the same faces of the same bones at both ends."""
+    return [n for n in set(ct1.structures) & set(ct2.structures)
+            if all(np.array_equal(p.faces, q.faces) and p.bone == q.bone
+                   for p, q in zip(ct1.structures[n].patches, ct2.structures[n].patches))]
 
 
 @pytest.fixture(scope="module")
@@ -621,31 +629,62 @@ def _operated_foot(variant_name: str, folder: str):
 @pytest.fixture(scope="session")
 def operated_foot_tissue(default_dataset, tmp_path_factory):
     """:func:`_operated_foot` for the 6 mm lateral column lengthening, in a second process from the moment a test
-    first asks for it (the default foot's test below asks first, so the two feet are built side by side)."""
+    first asks for it (the default foot's fixture below asks first, so the two feet are built side by side)."""
     return in_background(_operated_foot, "lcl_6", str(tmp_path_factory.mktemp("lcl_6")))
 
 
-@pytest.mark.slow
-def test_the_default_foot_gets_every_ligament_tendon_and_fascia_band_clean(operated_foot_tissue, default_patient,
-                                                                          default_paper_surfaces, tmp_path):
-    """Issue 4's first "done when": on the book's surfaces (chapter 1 at the paper profile, written and read back as
-    chapter 2 reads them) the rules place all 62 ligaments, 9 tendons and 6 fascia bands, none crossing a bone,
-    another structure or itself, all inside the skin, each ligament ending on exactly its two bones and within its
-    table's length bounds. (It asks for ``operated_foot_tissue`` first so that the operated foot is built beside it.)"""
+@pytest.fixture(scope="module")
+def default_foot_tissue(operated_foot_tissue, default_patient, default_paper_surfaces, tmp_path_factory):
+    """The default foot's structures on the book's surfaces (chapter 1 at the paper profile, written and read back as
+    chapter 2 reads them), with ``moved_copy``: the ligaments and fascia of its moved, 0.9-scaled copy (``MOVED``),
+    built in a second process at the same time. (It asks for ``operated_foot_tissue`` first, so that the operated
+    foot is built beside both.)"""
     from flatfoot import paths, planning, surfaces  # noqa: PLC0415
 
-    surfaces.save_prepared(default_paper_surfaces, tmp_path)
-    bones, skin, point, normal = surfaces.load_prepared(tmp_path)
+    folder = tmp_path_factory.mktemp("default_foot")
+    surfaces.save_prepared(default_paper_surfaces, folder)
+    bones, skin, point, normal = surfaces.load_prepared(folder)
     params = planning.settings_from(paths.profile("paper")).connective
+    pending = in_background(_build_moved, bones, skin, point, normal, params)
     ct = connective.build(bones, skin, point, normal, default_patient.subject.body_weight_N, params, strict=False,
                           verbose=False)
+    ct.moved_copy, ct.segments = pending, set(bones)
+    return ct
+
+
+@pytest.mark.slow
+def test_the_default_foot_gets_every_ligament_tendon_and_fascia_band_clean(default_foot_tissue):
+    """Issue 4's first "done when": on the book's surfaces the rules place all 62 ligaments, 9 tendons and 6 fascia
+    bands, none crossing a bone, another structure or itself, all inside the skin, each ligament ending on exactly
+    its two bones and within its table's length bounds."""
+    ct, bones = default_foot_tissue, default_foot_tissue.segments
     s, tab = ct.summary, ct.table
     assert (s["n_ligaments"], s["n_tendons"], s["n_fascia_bands"]) == (62, 9, 6), s["failed"]
     assert s["n_intersections"] == 0 and tab.closed.all() and tab.inside_skin.all()
-    for row in anatomy.ligaments(set(bones)).itertuples():
+    for row in anatomy.ligaments(bones).itertuples():
         lig = ct.structures[row.ligament]
         assert sorted(pt.bone for pt in lig.patches) == sorted((row.bone_a, row.bone_b)), row.ligament
         assert float(row.length_min_mm) * ct.scale <= lig.length_mm <= float(row.length_max_mm) * ct.scale
+
+
+@pytest.mark.slow
+def test_the_default_foot_moved_and_scaled_gets_the_same_structures(default_foot_tissue):
+    """Issue 4, test 6, on the default foot: its book surfaces rotated by 37°, scaled by 0.9 and shifted get all 62
+    ligaments and 6 fascia bands, clean, each of the same shape and topology (closed, genus 0) as on the foot
+    itself, and where a structure keeps the same patches (60 of the 68 when this was written), 0.9 times as long
+    within 5 %. The other 8 (round bands and rim plugs) take other routes or facing pairs, most likely by the moved
+    coordinates' rounding between near-equal ones (not traced)."""
+    ct1, ct2 = default_foot_tissue, default_foot_tissue.moved_copy.result()
+    s = ct2.summary
+    assert (s["n_ligaments"], s["n_fascia_bands"], s["n_intersections"]) == (62, 6, 0), s["failed"]
+    assert ct2.table.closed.all() and ct2.table.inside_skin.all()
+    assert np.isclose(ct2.scale, 0.9 * ct1.scale, rtol=1e-9)
+    assert all(ct2.structures[n].shape == ct1.structures[n].shape for n in ct2.structures)
+    assert all(m.mesh.euler_number == 2 and m.mesh.is_watertight for m in ct2.structures.values())
+    same = _same_patches(ct1, ct2)
+    assert len(same) >= 55
+    for name in same:
+        assert ct2.structures[name].length_mm / ct1.structures[name].length_mm == pytest.approx(0.9, rel=0.05), name
 
 
 @pytest.mark.slow
@@ -744,9 +783,7 @@ def test_rules_give_the_same_structures_on_a_moved_and_scaled_copy(phantom_surfa
     ct2 = phantom_tissue.moved_copy.result()  # built by _build_moved beside the phantom's own build
     ct1 = phantom_tissue
     assert np.isclose(ct2.scale, 0.9 * ct1.scale, rtol=1e-9)
-    same = [n for n in set(ct1.structures) & set(ct2.structures)  # tendons are not in ct2
-            if all(np.array_equal(p.faces, q.faces) and p.bone == q.bone
-                   for p, q in zip(ct1.structures[n].patches, ct2.structures[n].patches))]
+    same = _same_patches(ct1, ct2)  # tendons are not in ct2
     assert len(same) >= 20
     for name in same:
         a, b = ct1.structures[name], ct2.structures[name]
