@@ -19,7 +19,7 @@ KERNEL  := $(VENV)/share/jupyter/kernels/flatfoot/kernel.json
 
 PATIENT ?= data/patients/bodyparts3d_right_foot
 PROFILE ?= paper
-# Extra papermill arguments for every notebook, e.g. NB_ARGS="-y 'surgery_variants: [none, mco_8]'"
+# Extra papermill arguments for every notebook, e.g. NB_ARGS="-y '{profile_overrides: {book: {surgery_variants: [none]}}}'"
 NB_ARGS ?=
 # Notebooks executed at the same time (independent chapters only; see READS_ below)
 JOBS    ?= 2
@@ -44,9 +44,12 @@ RUN      := build/executed/$(PROFILE)/$(PATIENT_NAME)
 # so a quick ci run never overwrites the figures of a paper run.
 OUT_ROOT := $(abspath build)$(if $(filter paper,$(PROFILE)),,/$(PROFILE))
 STAMP    := build/inputs/$(PATIENT_NAME).sha256
+# The notebooks run in notebooks/ and get their paths relative to it, so no page shows this machine's folders.
+NB_PATIENT := $(shell realpath -m --relative-to=notebooks $(PATIENT))
+NB_OUT     := $(shell realpath -m --relative-to=notebooks $(OUT_ROOT))
 NOTEBOOKS ?= $(sort $(wildcard notebooks/[0-9][0-9]_*.ipynb))
 EXECUTED := $(patsubst notebooks/%,$(RUN)/%,$(NOTEBOOKS))
-SOURCES  := $(wildcard flatfoot/*.py) $(shell find data -type f 2>/dev/null) pyproject.toml
+SOURCES  := $(shell find flatfoot -name '*.py') $(shell find data -type f 2>/dev/null) pyproject.toml
 PHANTOM  := build/patients/phantom
 
 .PHONY: help env book execute test bench kernels lock clean phantom data-check FORCE
@@ -78,7 +81,7 @@ lock: $(ENV)
 
 # --- patients ---------------------------------------------------------------------------------------------
 phantom: $(PHANTOM)/patient.toml
-$(PHANTOM)/patient.toml: flatfoot/phantom.py $(wildcard data/phantom/*) | $(ENV)
+$(PHANTOM)/patient.toml: flatfoot/patient/phantom.py $(wildcard data/phantom/*) | $(ENV)
 	$(PY) -m flatfoot.cli phantom $(PHANTOM)
 
 # Digest of the patient's input files, rewritten only when they change (so it is a content dependency).
@@ -94,8 +97,7 @@ $(RUN)/%.ipynb: notebooks/%.ipynb $(SOURCES) params/$(PROFILE).yaml $(STAMP) $(K
 	@mkdir -p $(@D)
 	@echo "── executing $< (patient $(PATIENT_NAME), profile $(PROFILE))"
 	$(PY) -m flatfoot.execute $< $(@D)/.$(@F).part.ipynb -k flatfoot --cwd notebooks --log-level WARNING \
-	  --no-progress-bar \
-	  -f params/$(PROFILE).yaml -p patient $(abspath $(PATIENT)) -p build_dir $(OUT_ROOT) $(NB_ARGS)
+	  --no-progress-bar -p profile $(PROFILE) -p patient $(NB_PATIENT) -p build_dir $(NB_OUT) $(NB_ARGS)
 	$(PY) -m flatfoot.cli check-executed $(@D)/.$(@F).part.ipynb
 	@mv $(@D)/.$(@F).part.ipynb $@
 

@@ -1,9 +1,42 @@
 """flatfoot: a reproducible finite-element model of the flatfoot (Wang et al., IEEE EMBC 2014).
 
-The pipeline runs one way, one module per step: patient surfaces (:mod:`flatfoot.patient`) →
-repaired surfaces → connective-tissue volumes → tetrahedral mesh → K_ela, K_vis, M
-(:mod:`flatfoot.assembly`) → CSM integration with ground contact (:mod:`flatfoot.integrate`) →
-plantar pressure.
+The pipeline runs one way, one subpackage per stage, each importing only the ones before it:
+
+========================  ===============================================================================
+:mod:`flatfoot.patient`   patient folder, canonical bones, anatomy tables, foot frame (chapter 0)
+:mod:`flatfoot.surfaces`  repaired, gapped, simplified closed surfaces (chapter 1, paper §II.A)
+:mod:`flatfoot.connective`  62 ligaments, 9 tendons, 6 fascia bands as volumes (chapter 2, §II.B)
+:mod:`flatfoot.mesh`      one conforming, region-tagged tetrahedral mesh (chapter 3, §II.C)
+:mod:`flatfoot.fe`        J_lambda, J_mu, K_ela, K_vis, M, CSM and contact, the integrator (chapter 4, §III)
+:mod:`flatfoot.standing`  balanced standing and plantar pressure (chapter 5, §IV)
+:mod:`flatfoot.pipeline`  the stages chained: run or load any stage for a patient
+:mod:`flatfoot.validation`  against the paper and the literature; sensitivity, convergence (chapter 6)
+:mod:`flatfoot.surgery`   operations as bone edits and the surgical sweep (chapter 7)
+========================  ===============================================================================
+
+beside :mod:`flatfoot.io` (files and places), :mod:`flatfoot.geometry` (shared geometry),
+:mod:`flatfoot.interfaces` (TetGen, pymeshlab, manifold3d, libigl, each wrapped once) and :mod:`flatfoot.config`
+(the profiles: the one place parameter values are set).
+
+The names a user calls most are exported here::
+
+    import flatfoot as ff
+    profile = ff.load_profile("ci")
+    patient = ff.load_patient("data/patients/bodyparts3d_right_foot")
+    prepared = ff.prepare_surfaces(patient, profile.surface)
+    mesh = ff.load_stage(patient, "mesh")        # after `flatfoot run PATIENT --until mesh`
 """
 
-__version__ = "0.1.0"
+from flatfoot.config import Profile, ProfileError, load_profile
+from flatfoot.connective import build as place_structures
+from flatfoot.mesh.volume import mesh_foot
+from flatfoot.patient import Patient, PatientError, load_patient
+from flatfoot.pipeline import STAGES, load_stage, run
+from flatfoot.standing import StandingParams
+from flatfoot.standing import run as stand
+from flatfoot.surfaces import prepare_surfaces
+
+__version__ = "0.2.0"
+
+__all__ = ["Patient", "PatientError", "Profile", "ProfileError", "StandingParams", "load_patient", "load_profile",
+           "load_stage", "mesh_foot", "place_structures", "prepare_surfaces", "run", "STAGES", "stand"]

@@ -9,18 +9,32 @@ within 3 mm of the sole as contact candidates (paper penalty, SI), ground pushed
 from __future__ import annotations
 
 import json
+import platform
 import resource
 import subprocess
 import sys
 import tempfile
 import time
+from datetime import datetime
 from pathlib import Path
 
 import numpy as np
 
-from . import inventory, paths
-from .patient import load_patient
-from .phantom import write_phantom
+from flatfoot import config, connective, reproducibility, standing, surfaces
+from flatfoot.fe import (
+    assembly,
+    constraints,
+    contact,
+    integrate,
+    materials,
+    solvers,
+)
+from flatfoot.fe.reference_meshes import foot_like_mesh
+from flatfoot.fe.verification import skfem_stiffness
+from flatfoot.io import paths
+from flatfoot.mesh import volume_io
+from flatfoot.patient import frame, inventory, load_patient
+from flatfoot.patient.phantom import write_phantom
 
 #: (edge of the remeshed skin mm, TetGen max volume mm³) for the two FE benchmark sizes
 SIZES = {"paper": (5.0, 35.0), "10x": (2.4, 3.3)}
@@ -32,10 +46,6 @@ def _peak_rss_gb() -> float:
 
 def fe_case(size: str, steps: int | None = None, skfem: bool = True) -> dict:
     """All FE timings for one mesh size; ``steps`` limits the time steps (extrapolated to 0.1 s)."""
-    from . import assembly, constraints, contact, integrate, materials, solvers
-    from .reference_meshes import foot_like_mesh
-    from .verification import skfem_stiffness
-
     out: dict = {"size": size}
     t0 = time.perf_counter()
     mesh = foot_like_mesh(*SIZES[size])
@@ -110,19 +120,17 @@ def _timed(label: str, fn, rows: list, target: str = ""):
 def standing_rows(profile: str, patient_id: str = "bodyparts3d_right_foot") -> list[tuple[str, str, str]]:
     """The balanced-standing run on the default foot's chapter-3 mesh at the profile's step (issue 7: ≤ 15 s on
     2 cores for the paper profile), built and run in this process; needs the chapters run (``make book``)."""
-    from . import connective, frame, integrate, standing, surfaces, volume_io  # noqa: PLC0415
-
     root = paths.BUILD if profile == "paper" else paths.BUILD / profile
     runs = root / "runs" / patient_id
     if not (runs / "03_volume_mesh" / "volume_mesh.npz").is_file():
         return [(f"standing, {patient_id}: not measured", "", f"run `make book PROFILE={profile}` first")]
-    prof = paths.profile(profile)
+    prof = config.load_profile(profile)
     bones = surfaces.load_prepared(runs / "01_surface_meshes")[0]
     _, tendons = connective.load_saved(runs / "02_connective_tissue")
     mesh = volume_io.load(runs / "03_volume_mesh")
     axes = frame.plantar_frame(bones)
     body_weight = load_patient(paths.DATA / "patients" / patient_id).subject.body_weight_N
-    p = standing.StandingParams(dt_s=prof["dt_s"], t_end_s=prof["t_end_s"], ramp_s=prof.get("ramp_s", 0.05))
+    p = prof.standing
     t0 = time.perf_counter()
     sm = standing.build(mesh, tendons, body_weight, axes.up, p)
     t_build = time.perf_counter() - t0
@@ -144,10 +152,6 @@ def machine_rows() -> list[tuple[str, str, str]]:
     """What this machine is and how fast, so that book times from different machines can be compared: the CPU model,
     a pure-Python loop and a 2000³ matrix product (the FE floors of ``../shared/research/performance.md`` were measured
     on a Sapphire-Rapids Xeon reaching 123 GFLOP/s in numpy's dgemm on 2 threads, at 4000³)."""
-    import platform  # noqa: PLC0415
-
-    from . import reproducibility  # noqa: PLC0415
-
     names = reproducibility.cpu_models()
     model = f"{names[0]} × {len(names)}" if names else (platform.processor() or "unknown")
     t0 = time.perf_counter()
@@ -184,8 +188,6 @@ def book_rows(profile: str, patient: str = "bodyparts3d_right_foot") -> list[tup
     """Each chapter's execution time from papermill's record in the executed notebooks, their sum, and the wall time
     while any of them ran (chapters that do not depend on each other run side by side; issue 7: the paper-profile
     book ≤ 5 min; the ci profile of all notebooks ≤ 3 min)."""
-    from datetime import datetime  # noqa: PLC0415
-
     folder = paths.BUILD / "executed" / profile / patient
     books = sorted(folder.glob("[0-9][0-9]_*.ipynb"))
     if not books:

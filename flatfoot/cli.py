@@ -1,6 +1,6 @@
 """Command line of the build: ``python -m flatfoot.cli <command>`` (also installed as ``flatfoot``).
 
-Errors in user input (a patient folder, a dataset) print one line and exit with status 2.
+Errors in user input (a patient folder, a dataset, a profile) print one line and exit with status 2.
 """
 
 from __future__ import annotations
@@ -11,8 +11,11 @@ import re
 import sys
 from pathlib import Path
 
-from . import atomic, datasets, paths
-from .patient import PatientError, load_patient
+from flatfoot import config, pipeline, reproducibility
+from flatfoot.bench import main as bench_main
+from flatfoot.io import atomic, datasets, paths
+from flatfoot.patient import PatientError, load_patient
+from flatfoot.patient.phantom import write_phantom
 
 
 def _check_patient(args) -> int:
@@ -52,8 +55,6 @@ def _install_kernel(args) -> int:
 
 
 def _phantom(args) -> int:
-    from .phantom import write_phantom
-
     print(write_phantom(args.folder))
     return 0
 
@@ -117,14 +118,22 @@ def _check_html(args) -> int:
 
 
 def _bench(args) -> int:
-    from .bench import main as bench_main
-
     return bench_main(args.profile)
 
 
-def _kernels(args) -> int:
-    from . import reproducibility  # noqa: PLC0415
+def _run(args) -> int:
+    """The pipeline's stages up to ``--until`` for one patient, without Jupyter; one progress line per stage."""
+    profile = config.load_profile(args.profile)
+    root = pipeline.build_root(profile.name, args.build)
+    print(f"flatfoot run: patient {args.patient}, profile {profile.name}, until {args.until}, outputs under {root}",
+          flush=True)
+    figures = pipeline.run(args.patient, profile.settings(), root, args.until,
+                           progress=lambda line: print(line, flush=True))
+    print(json.dumps(figures, indent=1, default=float))
+    return 0
 
+
+def _kernels(args) -> int:
     fp = reproducibility.fingerprint()
     print(json.dumps({**fp, "pinned": reproducibility.pinned(fp)}, indent=1))
     return 0
@@ -158,12 +167,18 @@ def main(argv: list[str] | None = None) -> int:
     p = sub.add_parser("bench", help="print the benchmark table")
     p.add_argument("--profile", default="paper")
     p.set_defaults(run=_bench)
+    p = sub.add_parser("run", help="run the pipeline's stages for a patient without Jupyter")
+    p.add_argument("patient", help="a patient folder (patient.toml and its surfaces)")
+    p.add_argument("--profile", default="paper", help="params/<profile>.yaml, or a YAML file's path")
+    p.add_argument("--until", choices=pipeline.STAGES, default="standing", help="the last stage to run")
+    p.add_argument("--build", help="the build folder (default build/; other profiles under build/<profile>/)")
+    p.set_defaults(run=_run)
     p = sub.add_parser("kernels", help="print the numerical kernels in force and whether they are make's pinned ones")
     p.set_defaults(run=_kernels)
     args = parser.parse_args(argv)
     try:
         return args.run(args)
-    except (PatientError, datasets.DatasetError) as err:
+    except (PatientError, datasets.DatasetError, config.ProfileError, pipeline.StageMissing) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
 

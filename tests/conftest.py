@@ -9,9 +9,10 @@ from pathlib import Path
 
 import pytest
 
-from flatfoot import datasets, paths
+from flatfoot import config
+from flatfoot.io import datasets, paths
 from flatfoot.patient import load_patient
-from flatfoot.phantom import write_phantom
+from flatfoot.patient.phantom import write_phantom
 
 DEFAULT_PATIENT = paths.DATA / "patients" / "bodyparts3d_right_foot"
 
@@ -44,9 +45,9 @@ def default_patient(default_dataset):
 @pytest.fixture(scope="session")
 def default_paper_surfaces(default_patient):
     """Chapter 1 of the paper profile on the default foot (the book's surfaces), computed once per session."""
-    from flatfoot import planning, surfaces  # noqa: PLC0415
+    from flatfoot import surfaces
 
-    return surfaces.prepare_surfaces(default_patient, planning.settings_from(paths.profile("paper")).surface,
+    return surfaces.prepare_surfaces(default_patient, config.load_profile("paper").settings().surface,
                                      verbose=False)
 
 

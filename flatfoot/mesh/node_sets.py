@@ -1,0 +1,71 @@
+"""The node sets the FE model needs: the fixed shank nodes at the cut, the plantar contact candidates with their
+tributary areas, and each tendon's loading nodes."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import sparse
+
+from flatfoot.mesh.containers import PLC, VolumeMesh, VolumeMeshError
+from flatfoot.mesh.heal import face_neighbours
+
+
+@dataclass(frozen=True)
+class NodeSetParams:
+    """Which nodes are fixed, contact candidates or tendon loading nodes (mm at the reference foot length)."""
+    plantar_max_height_mm: float = 25.0  #: contact candidates lie at most this far above the lowest skin node
+    plantar_min_cos: float = 0.3  #: and on outer faces facing the ground at least this much (−normal · up)
+    on_cut_mm: float = 1e-6  #: distance from the shank cut plane within which a node is on a cap
+
+
+def node_sets(mesh: VolumeMesh, plc: PLC, cut_point: np.ndarray, cut_normal: np.ndarray, up: np.ndarray,
+              tendon_vertices: dict[str, np.ndarray], params: NodeSetParams | None = None, scale: float = 1.0,
+              neighbours=None) -> None:
+    """Fill ``mesh.node_sets`` and ``mesh.plantar_area_mm2`` (in place).
+
+    * ``fixed``: nodes of tibia and fibula tets on the shank cut plane (the caps: the paper's fixed boundary).
+    * ``plantar``: nodes of the outer boundary whose faces face the ground (−n·up ≥ ``plantar_min_cos``) and lie
+      within ``plantar_max_height_mm`` (× ``scale``) above the lowest skin node — the contact candidates — with
+      their tributary areas: a third of each such face's area, projected onto the ground plane (mm²).
+    * ``tendon:<name>``: the nodes of each tendon's end face (``tendon_vertices``: that tendon's surface vertex ids,
+      as in ``tendons.json``), where its force is applied.
+
+    ``neighbours``: as for :func:`heal_regions`.
+    """
+    p = params or NodeSetParams()
+    cut_normal = np.asarray(cut_normal, float) / np.linalg.norm(cut_normal)
+    up = np.asarray(up, float) / np.linalg.norm(up)
+    sets = {}
+    shank = [k for k, n in enumerate(mesh.regions) if n in ("tibia", "fibula")]
+    if not shank:
+        raise VolumeMeshError("no tibia or fibula region: the fixed boundary (their caps on the shank cut) is missing")
+    nodes = np.unique(mesh.tets[np.isin(mesh.region, shank)])
+    sets["fixed"] = nodes[np.abs((mesh.nodes_mm[nodes] - cut_point) @ cut_normal) < p.on_cut_mm]
+    *_, bnd = neighbours or face_neighbours(mesh.tets)
+    X = mesh.nodes_mm[bnd[:, 1:]]
+    cross = np.cross(X[:, 1] - X[:, 0], X[:, 2] - X[:, 0])
+    area = 0.5 * np.linalg.norm(cross, axis=1)
+    facing = -(cross @ up) / np.maximum(2 * area, 1e-300)
+    skin_nodes = np.unique(bnd[:, 1:])
+    low = (mesh.nodes_mm[skin_nodes] @ up).min()
+    high = (X @ up).max(axis=1) - low <= p.plantar_max_height_mm * scale
+    plantar = (facing >= p.plantar_min_cos) & high
+    tributary = np.zeros(len(mesh.nodes_mm))
+    np.add.at(tributary, bnd[plantar, 1:].ravel(), np.repeat(area[plantar] * facing[plantar] / 3.0, 3))
+    sets["plantar"] = np.unique(bnd[plantar, 1:])
+    mesh.plantar_area_mm2 = tributary[sets["plantar"]]
+    for name, ids in tendon_vertices.items():
+        if name not in plc.vertex_of:
+            raise VolumeMeshError(f"tendon '{name}': no such surface in the mesh")
+        sets[f"tendon:{name}"] = np.unique(plc.vertex_of[name][np.asarray(ids, dtype=np.int64)])
+    mesh.node_sets = sets
+
+
+def shared_nodes(mesh: VolumeMesh) -> np.ndarray:
+    """(r, r) number of nodes each pair of regions shares (the diagonal: each region's own node count)."""
+    n_regions = len(mesh.regions)
+    pairs = np.unique(np.c_[mesh.tets.ravel(), np.repeat(mesh.region, 4)], axis=0)
+    B = sparse.coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(mesh.nodes_mm), n_regions))
+    return (B.T @ B).toarray().astype(int)

@@ -1,0 +1,14 @@
+"""Stage 1 — the patient: ``patient.toml`` and one surface per bone (:mod:`.folder`), the canonical bone names
+(:mod:`.bones`), the anatomical frame (:mod:`.frame`), the synthetic phantom (:mod:`.phantom`), the inventory of
+chapter 0 (:mod:`.inventory`) and headless pictures of surfaces (:mod:`.render`)."""
+
+from flatfoot.patient.folder import (
+    Patient,
+    PatientError,
+    Subject,
+    UnitWarning,
+    load_mesh,
+    load_patient,
+)
+
+__all__ = ["Patient", "PatientError", "Subject", "UnitWarning", "load_mesh", "load_patient"]

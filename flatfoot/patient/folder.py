@@ -1,0 +1,299 @@
+"""Patient folders: ``patient.toml`` plus one surface file per bone, loaded and validated into a :class:`Patient`.
+
+A patient folder looks like this (paths are relative to the folder, or to a known dataset when
+``[files] dataset`` is given)::
+
+    [subject]
+    id = "my_patient"          # letters, digits, '-', '_' (names the run directory)
+    side = "right"             # or "left": a left foot is mirrored to a right foot
+    body_mass_kg = 62.0
+    height_m = 1.68
+
+    [units]
+    length = "mm"              # mm, cm, m or in; converted to mm on load
+
+    [files]                    # optional
+    dataset = "bodyparts3d_right_foot"
+
+    [bones]                    # one surface file (STL, OBJ, PLY, OFF) per canonical bone name
+    talus = "bones/talus.stl"
+
+    [skin]                     # optional: without it an envelope is generated later
+    file = "skin/skin.stl"
+
+    [shank]                    # optional
+    cut_height_mm = 90.0       # height of the shank cut above the lowest point of the foot
+
+    [pressure]                 # optional measured plantar pressure (CSV grid)
+    file = "pressure.csv"
+
+Every problem is reported as one :class:`PatientError` line naming the file or key and what to do.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import tomllib
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import trimesh
+
+from flatfoot.io import datasets
+from flatfoot.patient import bones as canon
+
+#: Accepted length units and their factor to millimetres.
+LENGTH_UNITS_MM = {"mm": 1.0, "millimetre": 1.0, "millimeter": 1.0, "cm": 10.0, "m": 1000.0, "metre": 1000.0,
+                   "meter": 1000.0, "in": 25.4, "inch": 25.4}
+MESH_SUFFIXES = {".stl", ".obj", ".ply", ".off"}
+#: Plausible heel-to-toe bone length of a human foot (mm), from a small child's to a very large adult's.
+FOOT_BONE_LENGTH_MM = (80.0, 400.0)
+
+
+class UnitWarning(UserWarning):
+    """The declared length unit contradicts the size of the foot; the surfaces were rescaled."""
+
+#: Allowed keys per table (None: any canonical bone name).
+SCHEMA = {
+    "subject": {"id", "side", "body_mass_kg", "height_m"},
+    "units": {"length"},
+    "files": {"dataset"},
+    "bones": set(canon.CANONICAL_BONES),
+    "skin": {"file"},
+    "shank": {"cut_height_mm"},
+    "pressure": {"file"},
+}
+REQUIRED_TABLES = ("subject", "units", "bones")
+
+
+class PatientError(ValueError):
+    """A patient folder is unusable; the message is one line naming the file or key and what to do."""
+
+
+@dataclass(frozen=True)
+class Subject:
+    id: str
+    side: str  #: side as given in patient.toml ("left" or "right")
+    body_mass_kg: float
+    height_m: float
+
+    @property
+    def body_weight_N(self) -> float:
+        """Body weight with standard gravity, 9.80665 m/s²."""
+        return self.body_mass_kg * 9.80665
+
+
+@dataclass
+class Patient:
+    """A validated patient: surfaces in millimetres, always as a right foot."""
+    toml_path: Path
+    subject: Subject
+    bones: dict[str, trimesh.Trimesh]  #: canonical name → surface (mm, right foot)
+    bone_files: dict[str, Path]
+    skin: trimesh.Trimesh | None
+    skin_file: Path | None
+    shank_cut_height_mm: float | None
+    pressure_file: Path | None
+    length_unit: str
+    mirrored: bool  #: True when a left foot was mirrored (x → −x) to a right foot
+    dataset: str | None = None  #: the known dataset the files come from, if any
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def credit(self) -> str | None:
+        """The credit line the data's licence requires wherever it is shown (None for the user's own data)."""
+        return datasets.metadata(self.dataset)["credit"] if self.dataset else None
+
+    @property
+    def id(self) -> str:
+        return self.subject.id
+
+    @property
+    def folder(self) -> Path:
+        return self.toml_path.parent
+
+    def surfaces(self) -> dict[str, trimesh.Trimesh]:
+        """All surfaces by name: the bones, then ``skin`` if there is one."""
+        out = dict(self.bones)
+        if self.skin is not None:
+            out["skin"] = self.skin
+        return out
+
+    def input_files(self) -> list[Path]:
+        files = [self.toml_path, *self.bone_files.values()]
+        return files + [f for f in (self.skin_file, self.pressure_file) if f is not None]
+
+
+def _fail(where, message: str):
+    raise PatientError(f"{where}: {message}")
+
+
+def _number(toml: Path, key: str, value, low: float, high: float, unit: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        _fail(toml, f"{key} = {value!r} is not a number; give it in {unit}")
+    if not low < value <= high:
+        _fail(toml, f"{key} = {value} {unit} is impossible; expected a value in ({low}, {high}] {unit}")
+    return float(value)
+
+
+def _resolve(toml: Path, base: Path, key: str, value) -> Path:
+    if not isinstance(value, str) or not value.strip():
+        _fail(toml, f"{key} must be a file name (a string), got {value!r}")
+    path = (base / value).resolve()
+    if not path.is_file():
+        _fail(path, f"missing file (named by {key} in {toml}); check the name or the folder")
+    return path
+
+
+def _foot_length(meshes: dict[str, trimesh.Trimesh]) -> float:
+    """Heel-to-toe extent of the foot bones along the calcaneus → forefoot direction (in the meshes' unit)."""
+    heel = meshes["calcaneus"].vertices.mean(axis=0)
+    fore = np.vstack([meshes[b].vertices for b in canon.METATARSALS if b in meshes]).mean(axis=0)
+    axis = (fore - heel) / np.linalg.norm(fore - heel)
+    pts = np.vstack([meshes[b].vertices for b in canon.FOOT_BONES if b in meshes]) @ axis
+    return float(pts.max() - pts.min())
+
+
+def _unit_mismatch(meshes, toml: Path, unit: str, scale: float) -> tuple[str, float] | None:
+    """(actual unit, extra factor) when the foot is implausibly sized in mm but plausible in another unit."""
+    lo, hi = FOOT_BONE_LENGTH_MM
+    length = _foot_length(meshes)
+    if lo <= length <= hi:
+        return None
+    for name in ("m", "cm", "in", "mm"):
+        factor = LENGTH_UNITS_MM[name] / scale
+        if name != unit and lo <= length * factor <= hi:
+            return name, factor
+    _fail(toml, f"the foot bones are {length:.4g} mm long heel to toe with [units] length = {unit!r}; no length unit "
+                f"makes that a foot ({lo:g}–{hi:g} mm); check the files' scale")
+
+
+def load_mesh(path: Path, what: str, scale_mm: float = 1.0, mirror: bool = False) -> trimesh.Trimesh:
+    """Read one surface file into a triangle mesh in mm; unreadable, empty or non-finite meshes raise PatientError."""
+    if path.suffix.lower() not in MESH_SUFFIXES:
+        _fail(path, f"{what}: unsupported mesh format '{path.suffix}'; use one of {', '.join(sorted(MESH_SUFFIXES))}")
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            mesh = trimesh.load(path, force="mesh", process=False)
+    except Exception as err:  # any reader failure becomes one line about this file
+        _fail(path, f"{what}: unreadable mesh ({type(err).__name__}: {str(err).splitlines()[0] if str(err) else ''}); "
+                    "re-export it as binary STL")
+    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0 or len(mesh.vertices) < 4:
+        _fail(path, f"{what}: the mesh is empty (no triangles); re-export the segmentation")
+    vertices = np.asarray(mesh.vertices, dtype=float)
+    if not np.isfinite(vertices).all():
+        n = int((~np.isfinite(vertices)).any(axis=1).sum())
+        _fail(path, f"{what}: {n} vertices have NaN or infinite coordinates; repair or re-export the mesh")
+    mesh.merge_vertices()  # STL stores each triangle's corners separately
+    vertices = np.asarray(mesh.vertices, dtype=float) * scale_mm
+    faces = np.asarray(mesh.faces)
+    if mirror:
+        vertices[:, 0] *= -1.0
+        faces = faces[:, ::-1]  # a reflection flips orientation; keep normals outward
+    return trimesh.Trimesh(vertices, faces, process=False)
+
+
+def _tables(toml: Path) -> dict:
+    try:
+        with open(toml, "rb") as fh:
+            doc = tomllib.load(fh)
+    except tomllib.TOMLDecodeError as err:
+        _fail(toml, f"not valid TOML ({err})")
+    for table in doc:
+        if table not in SCHEMA:
+            _fail(toml, f"unknown table [{table}]; allowed tables: {', '.join(SCHEMA)}")
+        if not isinstance(doc[table], dict):
+            _fail(toml, f"'{table}' must be a table ([{table}])")
+        unknown = sorted(set(doc[table]) - SCHEMA[table])
+        if unknown:
+            hint = ("canonical bone names are listed in flatfoot.patient.bones.CANONICAL_BONES" if table == "bones"
+                    else f"allowed keys: {', '.join(sorted(SCHEMA[table]))}")
+            _fail(toml, f"unknown key [{table}] {unknown[0]}; {hint}")
+    for table in REQUIRED_TABLES:
+        if table not in doc:
+            _fail(toml, f"missing table [{table}]")
+    return doc
+
+
+def load_patient(folder: str | Path) -> Patient:
+    """Load and validate the patient in ``folder`` (or the ``patient.toml`` path itself)."""
+    folder = Path(folder).expanduser()
+    toml = folder if folder.suffix == ".toml" else folder / "patient.toml"
+    if not toml.is_file():
+        _fail(toml, "no patient.toml here; a patient folder needs one (see flatfoot.patient)")
+    toml = toml.resolve()
+    doc = _tables(toml)
+
+    sub = doc["subject"]
+    for key in ("id", "side", "body_mass_kg", "height_m"):
+        if key not in sub:
+            _fail(toml, f"missing key [subject] {key}")
+    pid = sub["id"]
+    if not isinstance(pid, str) or not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}", pid):
+        _fail(toml, f"[subject] id = {pid!r} must be 1–64 letters, digits, '.', '-' or '_' (it names the run folder)")
+    side = sub["side"]
+    if side not in ("left", "right"):
+        _fail(toml, f"[subject] side = {side!r} must be \"left\" or \"right\"")
+    subject = Subject(pid, side, _number(toml, "[subject] body_mass_kg", sub["body_mass_kg"], 0.0, 500.0, "kg"),
+                      _number(toml, "[subject] height_m", sub["height_m"], 0.3, 2.8, "m"))
+
+    unit = doc["units"].get("length")
+    if unit is None:
+        _fail(toml, "missing key [units] length (e.g. length = \"mm\")")
+    if not isinstance(unit, str) or unit.strip().lower() not in LENGTH_UNITS_MM:
+        _fail(toml, f"[units] length = {unit!r} cannot be converted to mm; use one of mm, cm, m, in")
+    scale = LENGTH_UNITS_MM[unit.strip().lower()]
+
+    base, dataset = toml.parent, None
+    if "files" in doc and "dataset" in doc["files"]:
+        name = dataset = str(doc["files"]["dataset"])
+        try:
+            base = datasets.dataset_dir(name)
+        except datasets.DatasetError as err:
+            _fail(toml, f"[files] dataset = {name!r}: {err}")
+
+    missing = [b for b in canon.REQUIRED_BONES if b not in doc["bones"]]
+    if missing:
+        _fail(toml, f"missing required bone [bones] {missing[0]}" + (f" (and {len(missing) - 1} more)" if len(missing) > 1 else "")
+              + "; give a surface file for every bone in flatfoot.patient.bones.REQUIRED_BONES")
+    mirror = side == "left"
+    bone_files, meshes = {}, {}
+    for name in canon.CANONICAL_BONES:  # canonical order, whatever the order in the file
+        if name in doc["bones"]:
+            bone_files[name] = _resolve(toml, base, f"[bones] {name}", doc["bones"][name])
+            meshes[name] = load_mesh(bone_files[name], f"bone '{name}'", scale, mirror)
+
+    skin = skin_file = None
+    if "skin" in doc:
+        if "file" not in doc["skin"]:
+            _fail(toml, "missing key [skin] file (or remove the [skin] table to generate an envelope)")
+        skin_file = _resolve(toml, base, "[skin] file", doc["skin"]["file"])
+        skin = load_mesh(skin_file, "skin", scale, mirror)
+
+    cut = None
+    if "shank" in doc and "cut_height_mm" in doc["shank"]:
+        cut = _number(toml, "[shank] cut_height_mm", doc["shank"]["cut_height_mm"], 0.0, 1000.0, "mm")
+    pressure = None
+    if "pressure" in doc:
+        if "file" not in doc["pressure"]:
+            _fail(toml, "missing key [pressure] file")
+        pressure = _resolve(toml, base, "[pressure] file", doc["pressure"]["file"])
+
+    notes = ["left foot mirrored to a right foot (x → −x)"] if mirror else []
+    if scale != 1.0:
+        notes.append(f"lengths converted from {unit} to mm (×{scale:g})")
+    fix = _unit_mismatch(meshes, toml, unit, scale)
+    if fix is not None:
+        actual, factor = fix
+        for m in [*meshes.values(), *([skin] if skin is not None else [])]:
+            m.apply_scale(factor)
+        msg = (f"{toml}: [units] length = {unit!r} gives a foot {_foot_length(meshes) / factor:.4g} mm long, which is "
+               f"impossible; the surfaces are in {actual} (foot {_foot_length(meshes):.0f} mm) and were rescaled ×{factor:g}. "
+               f"Set [units] length = \"{actual}\" to silence this warning")
+        warnings.warn(msg, UnitWarning, stacklevel=2)
+        notes.append(f"declared unit {unit!r} contradicted by the foot length; surfaces taken as {actual} (×{factor:g})")
+    return Patient(toml, subject, meshes, bone_files, skin, skin_file, cut, pressure, unit, mirror, dataset, notes)

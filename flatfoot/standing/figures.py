@@ -1,0 +1,102 @@
+"""Figures of balanced standing: force balance and energy over time, Fig. 4a (nodal plantar pressure on the foot
+outline) and a pressure platform's picture with its banded colour scale (tooling.md §5)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.colors import BoundaryNorm  # noqa: E402
+
+from flatfoot.fe.integrate import History  # noqa: E402
+from flatfoot.io import atomic  # noqa: E402
+from flatfoot.standing.pressure import BANDS_KPA, SensorGrid  # noqa: E402
+
+
+def history(h: History, body_weight_N: float, path: str | Path) -> Path:
+    """Left: ground push, contact force and the shank's reaction along the ground normal (N) over time; right:
+    kinetic, strain and contact energy (J, log scale)."""
+    t = h["t_s"] * 1e3
+    fig, (a, b) = plt.subplots(1, 2, figsize=(10, 3.4), dpi=130)
+    a.plot(t, h["ground_force_N"], "k--", label="ground push (body weight)")
+    a.plot(t, h["contact_force_N"], label="Σ contact forces")
+    a.plot(t, -h["reaction_normal_N"], label="− shank reaction (normal)")
+    a.axhline(body_weight_N, color="grey", lw=0.5)
+    a.set_xlabel("t (ms)")
+    a.set_ylabel("force (N)")
+    a.legend(fontsize=7)
+    for name, label in (("kinetic_J", "kinetic"), ("strain_J", "strain"), ("contact_J", "contact")):
+        b.semilogy(t, np.maximum(h[name], 1e-12), label=label)
+    b.set_xlabel("t (ms)")
+    b.set_ylabel("energy (J)")
+    b.legend(fontsize=7)
+    fig.tight_layout()
+    return atomic.write_figure(fig, path, bbox_inches="tight")
+
+
+def _banded(ax, fig, mappable, label="pressure (kPa)"):
+    cb = fig.colorbar(mappable, ax=ax, shrink=0.75, ticks=BANDS_KPA)
+    cb.set_label(label)
+
+
+def fig4a(s: np.ndarray, v_mm: np.ndarray, p_kPa: np.ndarray, length_mm: float, path: str | Path,
+          title: str | None = None) -> Path:
+    """The plantar nodes seen from above (heel at the bottom, medial on the left for a right foot): the outline in
+    grey, the nodes in contact coloured by pressure on the banded scale."""
+    cmap = plt.get_cmap("jet", len(BANDS_KPA) - 1)
+    norm = BoundaryNorm(BANDS_KPA, cmap.N, clip=True)
+    fig, ax = plt.subplots(figsize=(4.2, 6.5), dpi=130)
+    ax.scatter(-v_mm, s * length_mm, s=5, color="0.85")
+    on = p_kPa > 0
+    sc = ax.scatter(-v_mm[on], s[on] * length_mm, c=p_kPa[on], s=9, cmap=cmap, norm=norm)
+    ax.set_aspect("equal")
+    ax.set_xlabel("medial ← → lateral (mm)")
+    ax.set_ylabel("from the heel (mm)")
+    ax.set_title(f"nodal pressure, peak {p_kPa.max():.0f} kPa", fontsize=9)
+    _banded(ax, fig, sc)
+    if title:
+        fig.text(0.01, 0.005, title, fontsize=5)
+    return atomic.write_figure(fig, path, bbox_inches="tight")
+
+
+def _platform_panel(ax, grid: SensorGrid, heading: str):
+    cmap = plt.get_cmap("jet", len(BANDS_KPA) - 1).copy()
+    cmap.set_under("white")
+    norm = BoundaryNorm(BANDS_KPA, cmap.N, clip=False)
+    P = np.where(grid.force_N > 0, grid.pressure_kPa, -1.0)
+    im = ax.pcolormesh(-grid.v_edges_mm, grid.u_edges_mm, P, cmap=cmap, norm=norm)
+    ax.set_aspect("equal")
+    ax.set_xlabel("medial ← → lateral (mm)")
+    ax.set_ylabel("from the heel (mm)")
+    ax.set_title(f"{heading}{grid.pitch_mm:g} mm sensors: peak {grid.pressure_kPa.max():.0f} kPa, "
+                 f"{grid.contact_area_cm2:.0f} cm²", fontsize=9)
+    return im
+
+
+def platform(grid: SensorGrid, path: str | Path, title: str | None = None) -> Path:
+    """The sensor grid as a platform shows it: each sensor's pressure on the banded scale, empty sensors white."""
+    fig, ax = plt.subplots(figsize=(4.2, 6.5), dpi=130)
+    _banded(ax, fig, _platform_panel(ax, grid, ""))
+    if title:
+        fig.text(0.01, 0.005, title, fontsize=5)
+    return atomic.write_figure(fig, path, bbox_inches="tight")
+
+
+def fig4b(simulated: SensorGrid, measured: SensorGrid, path: str | Path, measured_label: str = "measured",
+          title: str | None = None) -> Path:
+    """Fig. 4 side by side: the simulated footprint on sensors (left) and the measured platform picture aligned to
+    its foot axis (right), on one banded scale and one length scale."""
+    fig, (a, b) = plt.subplots(1, 2, figsize=(8.4, 6.5), dpi=130, sharey=True)
+    _platform_panel(a, simulated, "(a) simulated,\n")
+    im = _platform_panel(b, measured, f"(b) {measured_label},\n")
+    lo = min(simulated.u_edges_mm[0], measured.u_edges_mm[0])
+    hi = max(simulated.u_edges_mm[-1], measured.u_edges_mm[-1])
+    a.set_ylim(lo, hi)
+    _banded(b, fig, im)
+    if title:
+        fig.text(0.01, 0.005, title, fontsize=5)
+    return atomic.write_figure(fig, path, bbox_inches="tight")

@@ -1,0 +1,15 @@
+"""Stage 2 — from raw surfaces to clean, non-intersecting, simplified closed surfaces (paper §II.A): repair
+(:mod:`.repair`), a generated skin (:mod:`.envelope`), segments (:mod:`.segments`), the shank cut (:mod:`.shank`),
+joint gaps and skin clearance (:mod:`.gaps`), simplification (:mod:`.simplify`); :mod:`.prepare` runs them in order."""
+
+from flatfoot.surfaces.prepare import (
+    PreparedSurfaces,
+    SurfaceParams,
+    acceptance,
+    ground_block,
+    load_prepared,
+    prepare_surfaces,
+    save_prepared,
+)
+
+__all__ = ["PreparedSurfaces", "SurfaceParams", "acceptance", "ground_block", "load_prepared", "prepare_surfaces", "save_prepared"]

@@ -1,0 +1,111 @@
+"""The build's own guards: summary.json, atomic writes, the executed-notebook and offline-HTML checks."""
+
+from __future__ import annotations
+
+import json
+
+import nbformat
+import pytest
+
+from flatfoot.cli import executed_problems, html_problems
+from flatfoot.io import atomic
+
+
+def test_summary_is_flat_and_json_clean(tmp_path):
+    import numpy as np
+
+    path = atomic.write_summary(tmp_path / "summary.json", {"peak_kPa": np.float64(1.5), "n": np.int64(3),
+                                                             "bad_mm": float("nan")})
+    assert json.loads(path.read_text()) == {"bad_mm": None, "n": 3, "peak_kPa": 1.5}
+    with pytest.raises(ValueError, match="flat"):
+        atomic.write_summary(tmp_path / "s2.json", {"nested": {"a": 1}})
+    assert not (tmp_path / "s2.json").exists()
+
+
+def test_atomic_write_leaves_nothing_on_failure(tmp_path):
+    target = tmp_path / "out.bin"
+    target.write_bytes(b"old")
+    with pytest.raises(RuntimeError):
+        with atomic.atomic_path(target) as tmp:
+            tmp.write_bytes(b"half")
+            raise RuntimeError("crash mid-write")
+    assert target.read_bytes() == b"old"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out.bin"]
+
+
+def test_executed_notebook_errors_are_found(tmp_path):
+    nb = nbformat.v4.new_notebook()
+    ok = nbformat.v4.new_code_cell("1")
+    ok.outputs = [nbformat.v4.new_output("stream", name="stdout", text="fine\n")]
+    bad = nbformat.v4.new_code_cell("1/0")
+    bad.outputs = [nbformat.v4.new_output("error", ename="ZeroDivisionError", evalue="division by zero",
+                                          traceback=[])]
+    warn = nbformat.v4.new_code_cell("x")
+    warn.outputs = [nbformat.v4.new_output("stream", name="stderr",
+                                           text="Traceback (most recent call last):\n  boom\n")]
+    nb.cells = [ok, bad, warn]
+    path = tmp_path / "nb.ipynb"
+    nbformat.write(nb, path)
+    problems = executed_problems(path)
+    assert len(problems) == 2 and "ZeroDivisionError" in problems[0] and "stderr" in problems[1]
+    nb.cells = [ok]
+    nbformat.write(nb, path)
+    assert executed_problems(path) == []
+
+
+def test_html_check_finds_remote_assets_and_tracebacks(tmp_path):
+    (tmp_path / "ok.html").write_text('<script src="_static/mathjax/tex-chtml.js"></script>'
+                                      '<link rel="stylesheet" href="_static/styles/theme.css">'
+                                      '<a href="https://example.org/paper">a citation link is fine</a>')
+    assert html_problems(tmp_path) == []
+    (tmp_path / "cdn.html").write_text('<script defer src="https://cdn.jsdelivr.net/npm/mathjax@3/es5/x.js"></script>')
+    (tmp_path / "css.html").write_text('<link rel="stylesheet" href="//fonts.example.com/a.css">')
+    (tmp_path / "tb.html").write_text("<pre>Traceback (most recent call last):</pre>")
+    problems = html_problems(tmp_path)
+    assert len(problems) == 3
+    assert {p.split(":")[0].rsplit("/", 1)[-1] for p in problems} == {"cdn.html", "css.html", "tb.html"}
+
+
+def _make_prerequisites(profile: str) -> dict[str, tuple[set[str], set[str]]]:
+    """Per chapter, the chapters make runs before it: (normal prerequisites, order-only ones), from make's database."""
+    import re
+
+    from conftest import make
+
+    db = make("-pnq", "execute", f"PROFILE={profile}").stdout
+    out = {}
+    for line in db.splitlines():
+        m = re.match(rf"build/executed/{profile}/[^/]+/(\d\d)_\w+\.ipynb:\s*(.*)$", line)
+        if m:
+            normal, _, order_only = m.group(2).partition("|")
+            chapters = [set(re.findall(r"executed/\S+/(\d\d)_\w+\.ipynb", part)) for part in (normal, order_only)]
+            out[m.group(1)] = tuple(chapters)
+    return out
+
+
+def test_make_runs_each_chapter_after_every_chapter_it_reads():
+    """Chapters run side by side (make -j): a chapter that reads another's outputs must list it in the Makefile, or
+    it could run before it or miss its changes. What a chapter reads: the other chapters its code cells name."""
+    import re
+
+    from flatfoot.io import paths
+
+    prereq = _make_prerequisites("ci")
+    assert set(prereq) == {p.stem[:2] for p in (paths.ROOT / "notebooks").glob("[0-9][0-9]_*.ipynb")}
+    for nb in sorted((paths.ROOT / "notebooks").glob("[0-9][0-9]_*.ipynb")):
+        code = "\n".join(c.source for c in nbformat.read(nb, 4).cells if c.cell_type == "code")
+        reads = set(re.findall(r'"(\d\d)_[a-z_]+"', code)) - {nb.stem[:2]}
+        normal, order_only = prereq[nb.stem[:2]]
+        assert reads <= normal, f"{nb.name} reads chapters {sorted(reads - normal)} that the Makefile does not list"
+        assert all(c < nb.stem[:2] for c in normal)  # data flows one way
+    assert prereq["05"][0] == {"01", "02", "03"} and prereq["04"] == prereq["00"] == (set(), {"01"})
+    # the paper sweep's two processes start only after chapter 6, so no other chapter is timed beside them
+    assert _make_prerequisites("paper")["07"] == ({"01", "02", "03"}, {"06"}) and prereq["07"][1] == set()
+
+
+def test_busy_time_is_the_union_of_the_runs():
+    from flatfoot.bench import busy_s
+
+    assert busy_s([(0.0, 10.0), (5.0, 12.0), (20.0, 25.0)]) == 17.0  # overlap counted once, the pause not at all
+    assert busy_s([(2.0, 3.0), (0.0, 10.0)]) == 10.0 and busy_s([]) == 0.0
+    assert busy_s([(0.0, 4.0), (4.0, 6.0)]) == 6.0

@@ -1,0 +1,187 @@
+"""Smoke runs of every numbered notebook on the ci profile, through the Makefile as `make book` runs them.
+
+Checks the papermill execution (kernel 'flatfoot'), the summary.json keys each issue names, and that make
+re-executes a notebook only when one of its inputs changed.
+"""
+
+from __future__ import annotations
+
+import ast
+import json
+import re
+import shutil
+from pathlib import Path
+
+import nbformat
+import pytest
+from conftest import make
+
+from flatfoot.io import paths
+
+NOTEBOOKS = sorted(p.stem for p in (paths.ROOT / "notebooks").glob("[0-9][0-9]_*.ipynb"))
+#: The summary.json keys each chapter must write (named in the issues; keep them stable).
+SUMMARY_KEYS = {
+    "00_patient": {"n_bones", "n_surfaces", "all_inputs_watertight", "foot_length_mm", "body_mass_kg",
+                   "kernels_pinned", "numpy_dispatch", "blas_cores"},
+    "01_surface_meshes": {"n_bone_segments", "surface_nodes_before", "surface_nodes_after", "all_watertight",
+                          "min_bone_gap_mm", "min_skin_clearance_mm", "max_hausdorff_mm", "max_volume_change_pct",
+                          "envelope_generated"},
+    "02_connective_tissue": {"n_ligaments", "n_tendons", "n_fascia_bands", "ligament_length_min_mm",
+                             "ligament_length_max_mm", "n_intersections", "tendon_force_total_N"},
+    "03_volume_mesh": {"n_nodes", "n_tets", "n_regions", "n_fixed_nodes", "n_plantar_nodes", "min_dihedral_deg",
+                       "max_radius_edge", "max_region_volume_error_pct", "n_duplicate_nodes", "meshing_time_s"},
+    "05_balanced_standing": {"peak_pressure_kPa", "mean_pressure_kPa", "contact_area_cm2", "contact_force_N",
+                             "body_weight_N", "force_balance_error_pct", "rearfoot_share_pct", "midfoot_share_pct",
+                             "forefoot_share_pct", "arch_index", "sensor_peak_pressure_kPa", "settled", "run_time_s"},
+    "06_validation": {
+        "peak_pressure_kPa", "peak_pressure_kPa_band_low", "peak_pressure_kPa_band_high", "contact_area_cm2",
+        "contact_area_cm2_band_low", "rearfoot_share_pct", "midfoot_share_pct", "forefoot_share_pct", "arch_index",
+        "arch_index_band_high", "validation_table", "sensitivity_table", "convergence_table", "n_mesh_levels",
+        "settle_time_s", "measured_available"},
+    "07_surgical_planning": {
+        "navicular_height_mm_unloaded", "mearys_angle_deg_unloaded", "calcaneal_pitch_deg_unloaded",
+        "navicular_height_mm_standing", "flatfoot_navicular_height_mm_standing", "navicular_drop_mm",
+        "flatfoot_navicular_drop_mm", "midfoot_contact_area_cm2", "flatfoot_midfoot_contact_area_cm2",
+        "flatfoot_arch_index", "flatfoot_medial_forefoot_share_pct", "operations_built", "n_variants",
+        "n_variants_checks_pass", "best_variant", "best_variant_criterion", "n_trends_tested", "n_trends_agreeing",
+        "sweep_table", "none_peak_pressure_kPa", "none_joint_von_mises_mean_kPa", "none_checks_pass"},
+    "04_fe_formulation": {"K_vs_skfem_rel_diff", "patch_test_max_error", "bar_rel_error", "csm_decay_max_deviation",
+                          "block_force_balance_error_pct", "assembly_s", "factorisation_s", "solve_step_s", "solver"},
+}
+
+
+def summary(patient_id: str, notebook: str, profile: str = "ci") -> dict:
+    root = paths.ROOT / "build" if profile == "paper" else paths.ROOT / "build" / profile
+    return json.loads((root / "runs" / patient_id / notebook / "summary.json").read_text())
+
+
+def test_every_notebook_declares_its_summary_keys():
+    assert NOTEBOOKS and set(NOTEBOOKS) == set(SUMMARY_KEYS)
+
+
+def _parameter_defaults(notebook: str) -> dict:
+    """The literal values its papermill ``parameters`` cell assigns."""
+    nb = nbformat.read(paths.ROOT / "notebooks" / f"{notebook}.ipynb", as_version=4)
+    (cell,) = [c for c in nb.cells if "parameters" in c.metadata.get("tags", [])]
+    out = {}
+    for node in ast.parse(cell.source).body:
+        if isinstance(node, ast.Assign) and len(node.targets) == 1 and isinstance(node.targets[0], ast.Name):
+            try:
+                out[node.targets[0].id] = ast.literal_eval(node.value)
+            except ValueError:
+                continue
+    return out
+
+
+def test_parameter_cells_declare_where_and_which_profile_not_its_values():
+    """The model's values live in params/<profile>.yaml only: a chapter's parameters cell names the patient, the
+    profile, the build folder and the run's changes to the profile, and nothing else (it had copies of 40 profile
+    values, one of which went stale: chapter 7's TetGen q at 3.0 after the profile went to 3.8)."""
+    for nb in NOTEBOOKS:
+        cell = _parameter_defaults(nb)
+        assert cell == {"patient": "../data/patients/bodyparts3d_right_foot", "profile": "paper",
+                        "build_dir": "../build", "profile_overrides": {}}, nb
+
+
+@pytest.mark.notebooks
+@pytest.mark.parametrize("patient,patient_id", [("build/patients/phantom", "phantom"),
+                                                 ("data/patients/bodyparts3d_right_foot", "bodyparts3d_right_foot")])
+def test_notebooks_run_on_ci_profile(patient, patient_id):
+    # the surgical sweep's smoke test (ci.yaml: no surgery and LCL 8 mm) on the phantom; the default foot's ci
+    # chapter 2 places too few structures for an operation to say anything, so it runs no surgery only
+    extra = [] if patient_id == "phantom" else ["NB_ARGS=-y '{profile_overrides: {book: {surgery_variants: [none]}}}'"]
+    run = make("execute", "PROFILE=ci", f"PATIENT={patient}", *extra)
+    assert run.returncode == 0, run.stdout[-3000:] + run.stderr[-3000:]
+    assert "Passed unknown parameter" not in run.stdout + run.stderr  # papermill passes only what a cell declares
+    for nb in NOTEBOOKS:
+        got = summary(patient_id, nb)
+        assert SUMMARY_KEYS[nb] <= set(got), f"{nb}: missing {SUMMARY_KEYS[nb] - set(got)}"
+        executed = paths.ROOT / "build" / "executed" / "ci" / Path(patient).name / f"{nb}.ipynb"
+        assert json.loads(executed.read_text())["metadata"]["kernelspec"]["name"] == "flatfoot"
+        assert str(paths.ROOT) not in executed.read_text(), f"{nb}: the page shows this machine's folders"
+    fe = summary(patient_id, "04_fe_formulation")
+    assert fe["K_vs_skfem_rel_diff"] < 1e-12 and fe["patch_test_max_error"] < 1e-15 and fe["bar_rel_error"] < 1e-10
+    assert fe["csm_decay_max_deviation"] < 2e-3 and fe["block_force_balance_error_pct"] < 0.5
+    assert fe["solver"].startswith(("pardiso", "cholmod", "superlu"))
+    vm = summary(patient_id, "03_volume_mesh")  # the ci profile's checks of the mesh (sizes are the paper's)
+    assert vm["n_inverted_tets"] == 0 and vm["n_degenerate_tets"] == 0 and vm["n_duplicate_nodes"] == 0
+    assert vm["max_region_components"] == 1
+    assert vm["max_region_volume_error_pct"] <= 1.0 and vm["n_ligaments_not_on_their_bones"] == 0
+    assert vm["n_fixed_nodes"] > 0 and vm["n_plantar_nodes"] > 0
+    st = summary(patient_id, "05_balanced_standing")  # issue 7's physics checks, on the ci profile
+    assert st["force_balance_error_pct"] <= 0.5 and st["reaction_balance_error_pct"] <= 0.5
+    assert st["kinetic_decays"] is True and st["contact_force_N"] == pytest.approx(st["body_weight_N"], rel=5e-3)
+    va = summary(patient_id, "06_validation")  # issue 7's validation chapter on the ci profile
+    assert va["n_mesh_levels"] == 3 and va["settled_by_t_end"] is True and va["max_numerical_factor_change_pct"] < 1
+    root = paths.ROOT / "build" / "ci"
+    if patient_id != "phantom":  # the lateral collateral ligaments: the sides in ligaments.csv let their straps past
+        placed = (root / "runs" / patient_id / "02_connective_tissue" / "structures.csv").read_text().splitlines()
+        names = {line.split(",", 1)[0] for line in placed[1:]}  # the fibula, which a lateral strap crossed (47deec0)
+        assert {"anterior_talofibular", "posterior_talofibular", "calcaneofibular"} <= names, sorted(names)
+    table = (root / va["sensitivity_table"]).read_text().splitlines()
+    assert len(table) == 1 + 1 + va["n_sensitivity_runs"] and va["n_sensitivity_runs"] == 5  # ci: 3 factors
+    assert (root / va["convergence_table"]).is_file() and (root / va["validation_table"]).is_file()
+    assert va["measured_available"] is (patient_id == "phantom")
+    sp = summary(patient_id, "07_surgical_planning")  # the PTT flatfoot keeps issue 7's physics checks
+    assert sp["flatfoot_force_balance_error_pct"] <= 0.5 and sp["flatfoot_reaction_balance_error_pct"] <= 0.5
+    assert sp["flatfoot_kinetic_decays"] is True and sp["n_stabiliser_groups"] >= 4
+    # the sweep: every variant meshes, solves and keeps the physics checks; no surgery is step 2's flatfoot
+    ran = ["none", "lcl_8"] if patient_id == "phantom" else ["none"]
+    assert sp["n_variants"] == len(ran) and sp["n_variants_checks_pass"] == len(ran)
+    assert sp["operations_built"] is (patient_id == "phantom") and sp["n_trends_tested"] >= (patient_id == "phantom")
+    assert sp["none_peak_pressure_kPa"] == pytest.approx(sp["flatfoot_peak_pressure_kPa"], rel=1e-9)
+    for v in ran:
+        assert sp[f"{v}_checks_pass"] is True and sp[f"{v}_force_balance_error_pct"] <= 0.5
+        assert sp[f"{v}_joint_von_mises_mean_kPa"] > 0
+    assert sp["best_variant"] == ("lcl_8" if patient_id == "phantom" else "none")
+    assert (root / sp["sweep_table"]).read_text().count("\n") == 1 + len(ran)
+    s = summary(patient_id, "00_patient")
+    assert s["n_bones"] == 28 and s["n_surfaces"] == 29
+    assert s["kernels_pinned"] is True, s  # make's kernel pins reach the notebooks' kernel
+    if patient_id == "phantom":
+        assert s["body_mass_kg"] == 70.0 and s["all_inputs_watertight"] is True
+    else:
+        assert s["body_mass_kg"] == 62.0 and s["foot_length_mm"] == pytest.approx(246.8, rel=0.01)
+    again = make("execute", "PROFILE=ci", f"PATIENT={patient}", *extra)
+    assert again.returncode == 0 and "executing" not in again.stdout, "nothing changed, so nothing may run again"
+
+
+@pytest.mark.notebooks
+def test_a_changed_patient_input_re_executes(tmp_path):
+    """Editing the patient's files (here its body mass) makes exactly that patient's notebooks stale."""
+    assert make("phantom").returncode == 0
+    folder = tmp_path / "phantom_copy"
+    shutil.copytree(paths.ROOT / "build" / "patients" / "phantom", folder)
+    toml = folder / "patient.toml"
+    toml.write_text(re.sub(r'^id = .*$', 'id = "phantom_copy"', toml.read_text(), flags=re.M))
+    first = make("execute", "PROFILE=ci", f"PATIENT={folder}", "NOTEBOOKS=notebooks/00_patient.ipynb")
+    assert first.returncode == 0 and "executing" in first.stdout, first.stderr[-2000:]
+    toml.write_text(re.sub(r'^body_mass_kg = .*$', "body_mass_kg = 81.5", toml.read_text(), flags=re.M))
+    second = make("execute", "PROFILE=ci", f"PATIENT={folder}", "NOTEBOOKS=notebooks/00_patient.ipynb")
+    assert second.returncode == 0 and "executing" in second.stdout
+    assert summary("phantom_copy", "00_patient")["body_mass_kg"] == 81.5
+
+
+def test_two_notebooks_run_at_once_each_with_its_kernel_on_ipc_sockets_of_its_own(tmp_path):
+    """``flatfoot.execute`` (what make runs) puts each kernel on the IPC transport with its socket files in a
+    folder of its own process, removed afterwards: two notebooks started together cannot be given one port."""
+    import subprocess
+    import sys
+
+    nb = nbformat.v4.new_notebook()
+    nb.cells = [nbformat.v4.new_code_cell("import json, ipykernel\n"
+                                          "c = json.load(open(ipykernel.get_connection_file()))\n"
+                                          "print(c['transport'], c['ip'])")]
+    nbformat.write(nb, tmp_path / "probe.ipynb")
+    runs = [subprocess.Popen([sys.executable, "-m", "flatfoot.execute", str(tmp_path / "probe.ipynb"),
+                              str(tmp_path / f"out{k}.ipynb"), "-k", "python3", "--log-level", "WARNING",
+                              "--no-progress-bar"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+            for k in range(2)]
+    logs = [r.communicate(timeout=120)[0] for r in runs]
+    assert [r.returncode for r in runs] == [0, 0], logs
+    seen = [nbformat.read(tmp_path / f"out{k}.ipynb", as_version=4).cells[0].outputs[0]["text"].split()
+            for k in range(2)]
+    assert [s[0] for s in seen] == ["ipc", "ipc"]
+    folders = {Path(s[1]).parent for s in seen}
+    assert len(folders) == 2 and all(f.name.startswith("flatfoot-kernel-") and not f.exists() for f in folders)
+    assert not any("DELIM" in log for log in logs)
