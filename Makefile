@@ -52,11 +52,11 @@ EXECUTED := $(patsubst notebooks/%,$(RUN)/%,$(NOTEBOOKS))
 SOURCES  := $(shell find flatfoot -name '*.py') $(shell find data -type f 2>/dev/null) pyproject.toml
 PHANTOM  := build/patients/phantom
 
-.PHONY: help env book execute test bench kernels lock clean phantom data-check FORCE
+.PHONY: help env book execute test lint bench kernels lock clean phantom data-check FORCE
 
 help:
 	@echo "make book   [PATIENT=folder] [PROFILE=paper|ci] [DATA=dir]  execute the notebooks, build book/_build/html"
-	@echo "make test                                                    run the test suite (includes notebook smoke runs)"
+	@echo "make test                                                    lint, then the test suite (includes notebook smoke runs)"
 	@echo "make bench                                                   print the benchmark table"
 	@echo "make kernels                                                 show the numerical kernels make pins (same bits)"
 	@echo "make phantom                                                 write the synthetic phantom patient to $(PHANTOM)"
@@ -130,8 +130,13 @@ $(BOOK): $(EXECUTED) $(wildcard book/*.md book/*.yml) | $(ENV)
 	@echo "book: $(abspath book/_build/html/index.html) (patient $(PATIENT_NAME), profile $(PROFILE))"
 
 # --- tests and benchmarks ----------------------------------------------------------------------------------
-test: $(ENV) $(KERNEL)
+test: $(ENV) $(KERNEL) lint
 	$(PY) -m pytest -q
+
+# ruff (pinned in the lock, configured in pyproject.toml) and notebooks stored without outputs
+lint: | $(ENV)
+	$(VENV)/bin/ruff check flatfoot tests notebooks
+	$(PY) -m flatfoot.cli check-stripped notebooks/*.ipynb
 
 bench: $(ENV)
 	$(PY) -m flatfoot.cli bench --profile $(PROFILE)

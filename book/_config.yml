@@ -29,7 +29,12 @@ sphinx:
       - sphinx_design
       - sphinx_book_theme
       - sphinx-mathjax-offline
+      - sphinx.ext.autodoc     # book/api.md: the public API from its docstrings
+      - sphinx.ext.napoleon    # numpydoc sections
     nb_output_stderr: remove
+    autodoc_typehints: description
+    autodoc_member_order: bysource
+    napoleon_numpy_docstring: true
     html_show_sourcelink: false
     mathjax3_config:
       options:

@@ -9,3 +9,6 @@ chapters:
   - file: executed/05_balanced_standing
   - file: executed/06_validation
   - file: executed/07_surgical_planning
+  - file: patients
+  - file: api
+  - file: benchmarks

@@ -108,6 +108,22 @@ def html_problems(root: Path) -> list[str]:
     return problems
 
 
+def stripped_problems(path: Path) -> list[str]:
+    """What keeps a notebook from being stored as the project keeps them: without outputs or execution counts."""
+    nb = json.loads(Path(path).read_text())
+    return [f"{path}: cell {k} has {what} (store notebooks without outputs: run the cell clear, or nbstripout)"
+            for k, cell in enumerate(nb["cells"]) if cell["cell_type"] == "code"
+            for what in (["outputs"] if cell.get("outputs") else []) + (["an execution count"]
+                                                                        if cell.get("execution_count") else [])]
+
+
+def _check_stripped(args) -> int:
+    problems = [line for p in args.notebooks for line in stripped_problems(Path(p))]
+    for line in problems:
+        print(line, file=sys.stderr)
+    return 1 if problems else 0
+
+
 def _check_html(args) -> int:
     problems = html_problems(Path(args.root))
     for p in problems:
@@ -161,6 +177,9 @@ def main(argv: list[str] | None = None) -> int:
     p = sub.add_parser("check-executed", help="fail if executed notebooks hold errors or tracebacks")
     p.add_argument("notebooks", nargs="+")
     p.set_defaults(run=_check_executed)
+    p = sub.add_parser("check-stripped", help="fail if a notebook is stored with outputs")
+    p.add_argument("notebooks", nargs="+")
+    p.set_defaults(run=_check_stripped)
     p = sub.add_parser("check-html", help="fail if the built book loads remote assets or shows tracebacks")
     p.add_argument("root")
     p.set_defaults(run=_check_html)

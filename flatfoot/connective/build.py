@@ -1,4 +1,5 @@
-"""Every ligament, tendon and fascia band of the anatomy tables placed on one patient's bones, in order, then checked."""
+"""Every ligament, tendon and fascia band of the anatomy tables placed on one patient's bones, in order, then
+checked."""
 
 from __future__ import annotations
 

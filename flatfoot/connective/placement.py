@@ -1,5 +1,6 @@
 """The placement search: candidate attachment pairs for a ligament, fascia band or tendon, tried against the
-obstacles (bones and earlier structures) until one is clean; the ladder strap → round band → thinned strap → rim plug."""
+obstacles (bones and earlier structures) until one is clean; the ladder strap → round band → thinned strap → rim
+plug."""
 
 from __future__ import annotations
 

@@ -1,4 +1,5 @@
-"""Exact triangle–triangle intersection checks between surfaces (not sampled), via VCG (:mod:`flatfoot.interfaces.pymeshlab`)."""
+"""Exact triangle–triangle intersection checks between surfaces (not sampled), via VCG
+(:mod:`flatfoot.interfaces.pymeshlab`)."""
 
 from __future__ import annotations
 

@@ -15,7 +15,8 @@ PSEUDONORMAL = igl.SIGNED_DISTANCE_TYPE_PSEUDONORMAL
 
 def signed_distance(points: np.ndarray, V: np.ndarray, F: np.ndarray, kind) -> np.ndarray:
     """Distance ``(k,)`` from each point ``(k, 3)`` to the triangles (V, F): libigl's exact point–triangle distance,
-    signed by ``kind`` (:data:`PSEUDONORMAL`: the angle-weighted pseudonormal of the closest feature; :data:`UNSIGNED`)."""
+    signed by ``kind`` (:data:`PSEUDONORMAL`: by the angle-weighted pseudonormal of the closest feature;
+    :data:`UNSIGNED`: not signed)."""
     return np.asarray(igl.signed_distance(points, V, F, kind)[0], dtype=float)
 
 

@@ -61,8 +61,9 @@ def run(script: str, arrays: dict, timeout_s: float, memory_GiB: float) -> tuple
 
 
 def run_moved(arrays: dict, shift: np.ndarray, timeout_s: float, memory_GiB: float) -> tuple[dict | None, str]:
-    """:data:`MESH_SCRIPT` on the PLC ``arrays`` moved by ``-shift`` (mm), its nodes moved back; TetGen's ``Y`` keeps the
-    input nodes first, and they are given back bit for bit. Returns the result (or None) and TetGen's output."""
+    """:data:`MESH_SCRIPT` on the PLC ``arrays`` moved by ``-shift`` (mm), its nodes moved back; TetGen's ``Y``
+    keeps the input nodes first, and they are given back bit for bit. Returns the result (or None) and TetGen's
+    output."""
     moved = dict(arrays, points=arrays["points"] - shift, seeds=arrays["seeds"] - shift)
     result, log, tmp = run(MESH_SCRIPT, moved, timeout_s, memory_GiB)
     shutil.rmtree(tmp, ignore_errors=True)

@@ -241,7 +241,8 @@ def diagnose(plc: PLC, timeout_s: float = 600.0, memory_GiB: float = 6.0) -> dic
     """TetGen's intersection check (``d``), run in a subprocess in a temporary folder (the switch can crash the
     interpreter and writes ``tetgen-tmpfile_skipped.*`` into the working directory): the input faces it skips,
     by surface. Returns ``{"n_faces": k, "surfaces": {name: k_name}, "output": TetGen's last lines}``."""
-    _, log, tmp = tetgen.run(tetgen.DIAGNOSE_SCRIPT, {"points": plc.points_mm, "faces": plc.faces}, timeout_s, memory_GiB)
+    arrays = {"points": plc.points_mm, "faces": plc.faces}
+    _, log, tmp = tetgen.run(tetgen.DIAGNOSE_SCRIPT, arrays, timeout_s, memory_GiB)
     try:
         face_file, node_file = tmp / "tetgen-tmpfile_skipped.face", tmp / "tetgen-tmpfile_skipped.node"
         out = log.splitlines()[-5:]

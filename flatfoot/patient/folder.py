@@ -258,7 +258,8 @@ def load_patient(folder: str | Path) -> Patient:
 
     missing = [b for b in canon.REQUIRED_BONES if b not in doc["bones"]]
     if missing:
-        _fail(toml, f"missing required bone [bones] {missing[0]}" + (f" (and {len(missing) - 1} more)" if len(missing) > 1 else "")
+        more = f" (and {len(missing) - 1} more)" if len(missing) > 1 else ""
+        _fail(toml, f"missing required bone [bones] {missing[0]}" + more
               + "; give a surface file for every bone in flatfoot.patient.bones.REQUIRED_BONES")
     mirror = side == "left"
     bone_files, meshes = {}, {}
@@ -292,8 +293,10 @@ def load_patient(folder: str | Path) -> Patient:
         for m in [*meshes.values(), *([skin] if skin is not None else [])]:
             m.apply_scale(factor)
         msg = (f"{toml}: [units] length = {unit!r} gives a foot {_foot_length(meshes) / factor:.4g} mm long, which is "
-               f"impossible; the surfaces are in {actual} (foot {_foot_length(meshes):.0f} mm) and were rescaled ×{factor:g}. "
+               f"impossible; the surfaces are in {actual} (foot {_foot_length(meshes):.0f} mm) and were rescaled "
+               f"×{factor:g}. "
                f"Set [units] length = \"{actual}\" to silence this warning")
         warnings.warn(msg, UnitWarning, stacklevel=2)
-        notes.append(f"declared unit {unit!r} contradicted by the foot length; surfaces taken as {actual} (×{factor:g})")
+        notes.append(f"declared unit {unit!r} contradicted by the foot length; surfaces taken as {actual} "
+                     f"(×{factor:g})")
     return Patient(toml, subject, meshes, bone_files, skin, skin_file, cut, pressure, unit, mirror, dataset, notes)

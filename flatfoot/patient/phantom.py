@@ -124,7 +124,8 @@ def write_phantom(folder: str | Path) -> Path:
     lines += [f'{name} = "bones/{name}.stl"' for name in bones]
     lines += ["", "[skin]", 'file = "skin/skin.stl"', ""]
     write_grid(folder / "pressure" / "platform.csv", footprint_grid(), 5.0,
-               device="synthetic: flatfoot.patient.phantom.footprint_grid from data/phantom/footprint.csv, not a measurement")
+               device="synthetic: flatfoot.patient.phantom.footprint_grid from data/phantom/footprint.csv, "
+                      "not a measurement")
     lines += ["[pressure]", 'file = "pressure/platform.csv"', ""]
     atomic.write_text(folder / "patient.toml", "\n".join(lines))
     return folder

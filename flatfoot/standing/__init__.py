@@ -14,4 +14,5 @@ from flatfoot.standing.model import (
     stiffness_groups,
 )
 
-__all__ = ["StandingModel", "StandingParams", "build", "checks", "element_stress", "ground_height_mm", "key_figures", "plantar_result", "run", "stiffness_groups"]
+__all__ = ["StandingModel", "StandingParams", "build", "checks", "element_stress", "ground_height_mm", "key_figures",
+           "plantar_result", "run", "stiffness_groups"]

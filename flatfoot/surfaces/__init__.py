@@ -12,4 +12,5 @@ from flatfoot.surfaces.prepare import (
     save_prepared,
 )
 
-__all__ = ["PreparedSurfaces", "SurfaceParams", "acceptance", "ground_block", "load_prepared", "prepare_surfaces", "save_prepared"]
+__all__ = ["PreparedSurfaces", "SurfaceParams", "acceptance", "ground_block", "load_prepared", "prepare_surfaces",
+           "save_prepared"]

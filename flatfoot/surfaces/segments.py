@@ -1,4 +1,5 @@
-"""Bone segments: the grouping of bones into the model's rigid-ish units, read from ``data/segments.csv`` (:func:`flatfoot.patient.bones.segment_table`).
+"""Bone segments: the grouping of bones into the model's rigid-ish units, read from ``data/segments.csv``
+(:func:`flatfoot.patient.bones.segment_table`).
 
 The default table fuses each toe's phalanges into one segment (the paper's 17 foot segments: 7 tarsals,
 5 metatarsals, 5 toes, plus the distal tibia and fibula). A segment of several bones is their solid

@@ -111,8 +111,8 @@ def cut_shank(tibia: trimesh.Trimesh, fibula: trimesh.Trimesh, skin: trimesh.Tri
     for name, mesh in (("tibia", tibia), ("fibula", fibula)):
         h = mesh.vertices @ up
         if not h.min() < level < h.max():
-            raise SurfaceError(f"shank cut: the {name} does not cross the cut plane {height_above_sole_mm:.1f} mm above "
-                               "the sole; lower [shank] cut_height_mm")
+            raise SurfaceError(f"shank cut: the {name} does not cross the cut plane {height_above_sole_mm:.1f} mm "
+                               "above the sole; lower [shank] cut_height_mm")
     sh = skin.vertices @ up
     if sh.max() <= level + 1e-6:
         raise SurfaceError(f"shank cut: the skin does not reach the cut height ({height_above_sole_mm:.1f} mm above "

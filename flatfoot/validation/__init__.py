@@ -13,4 +13,5 @@ from flatfoot.validation.study import (
     settle_time,
 )
 
-__all__ = ["Factor", "METRICS", "compare", "convergence_rate", "load_factors", "load_targets", "one_at_a_time", "relative_change", "settle_time"]
+__all__ = ["Factor", "METRICS", "compare", "convergence_rate", "load_factors", "load_targets", "one_at_a_time",
+           "relative_change", "settle_time"]

@@ -1,7 +1,8 @@
 """Measured plantar pressure: a pressure platform's grid, read, aligned to the foot axis and summarised with the same
 masks and numbers as the simulated footprint (issue 7, Fig. 4b).
 
-The file format is read and written by :mod:`flatfoot.io.pressure_grid`. The grid may lie in any orientation on the plate and may show the foot from above or from below: :func:`align`
+The file format is read and written by :mod:`flatfoot.io.pressure_grid`. The grid may lie in any orientation on the
+plate and may show the foot from above or from below: :func:`align`
 finds the long axis (principal axis of the loaded sensors), the heel end (the narrower end of the footprint) and
 the medial side (a right foot's midfoot contact, the lateral column, lies lateral of the heel–forefoot line).
 """

@@ -7,8 +7,8 @@ import json
 import nbformat
 import pytest
 
-from flatfoot.cli import executed_problems, html_problems
-from flatfoot.io import atomic
+from flatfoot.cli import executed_problems, html_problems, stripped_problems
+from flatfoot.io import atomic, paths
 
 
 def test_summary_is_flat_and_json_clean(tmp_path):
@@ -109,3 +109,18 @@ def test_busy_time_is_the_union_of_the_runs():
     assert busy_s([(0.0, 10.0), (5.0, 12.0), (20.0, 25.0)]) == 17.0  # overlap counted once, the pause not at all
     assert busy_s([(2.0, 3.0), (0.0, 10.0)]) == 10.0 and busy_s([]) == 0.0
     assert busy_s([(0.0, 4.0), (4.0, 6.0)]) == 6.0
+
+
+def test_notebooks_are_stored_without_outputs_and_a_stored_output_is_caught(tmp_path):
+    """`make lint` (and the pre-commit hook) refuse a notebook stored with outputs; the project's are clean."""
+    assert [p for nb in sorted((paths.ROOT / "notebooks").glob("*.ipynb")) for p in stripped_problems(nb)] == []
+    nb = nbformat.v4.new_notebook()
+    nb.cells = [nbformat.v4.new_code_cell("1 + 1"), nbformat.v4.new_code_cell("2")]
+    nb.cells[1].outputs = [nbformat.v4.new_output("execute_result", data={"text/plain": "2"}, execution_count=3)]
+    nb.cells[1].execution_count = 3
+    path = tmp_path / "x.ipynb"
+    nbformat.write(nb, path)
+    assert stripped_problems(path) == [f"{path}: cell 1 has outputs (store notebooks without outputs: run the cell "
+                                       "clear, or nbstripout)",
+                                       f"{path}: cell 1 has an execution count (store notebooks without outputs: run "
+                                       "the cell clear, or nbstripout)"]

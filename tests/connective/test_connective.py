@@ -10,11 +10,14 @@ import pytest
 import trimesh
 from conftest import DEFAULT_PATIENT, in_background
 
-from flatfoot import config, connective
+from flatfoot import config, connective, surfaces
 from flatfoot.connective import attachments, checks, placement, rip_up, routing
 from flatfoot.geometry import intersect, lofts
 from flatfoot.interfaces import pymeshlab as vcg
 from flatfoot.patient import anatomy, frame
+
+#: The phantom's small surfaces (the class defaults before they became the paper profile's, bar the budget).
+SMALL = surfaces.SurfaceParams(surface_node_budget=3000, skin_node_weight=0.4, nodes_per_attachment=0)
 
 
 def _rotation(deg: float, axis) -> np.ndarray:
@@ -41,7 +44,8 @@ def test_a_table_naming_an_unknown_bone_is_refused_with_the_file_and_row(tmp_pat
     src = anatomy.paths.DATA / "anatomy"
     for name in ("ligaments.csv", "tendons.csv", "tendon_waypoints.csv", "fascia.csv"):
         (tmp_path / name).write_text((src / name).read_text())
-    text = (tmp_path / "ligaments.csv").read_text().replace("dorsal_talonavicular,talus,", "dorsal_talonavicular,tallus,")
+    text = (tmp_path / "ligaments.csv").read_text()
+    text = text.replace("dorsal_talonavicular,talus,", "dorsal_talonavicular,tallus,")
     (tmp_path / "ligaments.csv").write_text(text)
     segs = set(pd.read_csv(anatomy.paths.DATA / "segments.csv").segment)
     with pytest.raises(anatomy.AnatomyError, match=r"ligaments.csv: dorsal_talonavicular names bone 'tallus'"):
@@ -569,7 +573,7 @@ def test_rings_are_sparse_where_the_route_runs_straight_and_dense_where_it_bends
 def phantom_surfaces(phantom):
     from flatfoot import surfaces  # noqa: PLC0415
 
-    prepared = surfaces.prepare_surfaces(phantom, surfaces.SurfaceParams(surface_node_budget=3000, skin_node_weight=0.4, nodes_per_attachment=0), verbose=False)
+    prepared = surfaces.prepare_surfaces(phantom, SMALL, verbose=False)
     return prepared.bones, prepared.skin, prepared.cut.plane_point, prepared.cut.plane_normal
 
 

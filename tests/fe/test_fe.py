@@ -18,6 +18,7 @@ from flatfoot.fe import (
     verification,
 )
 from flatfoot.fe.reference_meshes import box_mesh
+from flatfoot.patient import anatomy
 
 
 @pytest.fixture(scope="module")
@@ -186,12 +187,12 @@ def test_active_set_solver_matches_a_brute_force_answer():
 
 
 def test_tendon_forces_scale_with_body_weight_and_sum_along_their_lines():
-    f683 = loads.scaled_tendon_forces(683.0)
+    f683 = anatomy.scaled_tendon_forces(683.0)
     assert f683["achilles"] == pytest.approx(132.53) and f683["tibialis_anterior"] == 0.0
     assert len(f683) == 9
-    f62 = loads.scaled_tendon_forces(62 * 9.80665)
+    f62 = anatomy.scaled_tendon_forces(62 * 9.80665)
     assert f62["achilles"] == pytest.approx(132.53 * 608.0123 / 683, rel=1e-6)
-    assert loads.scaled_tendon_forces(608.0, share=0.5)["tibialis_posterior"] == pytest.approx(26.68 * 304 / 683)
+    assert anatomy.scaled_tendon_forces(608.0, share=0.5)["tibialis_posterior"] == pytest.approx(26.68 * 304 / 683)
     vec = loads.tendon_load_vector(10, [loads.TendonLoad("achilles", np.array([1, 2, 3]), np.array([0, 0, 2.0]), 90.0),
                                         loads.TendonLoad("fdl", np.array([3]), np.array([1.0, 0, 0]), 5.0)])
     assert vec.reshape(-1, 3).sum(axis=0) == pytest.approx([5.0, 0, 90.0])

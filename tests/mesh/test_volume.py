@@ -82,7 +82,8 @@ def test_a_flat_tet_between_two_diagonals_of_a_quad_is_flipped_away():
     tets = np.array([[A, B, C, P], [A, C, D, P], [A, B, C, D], [A, B, D, Q], [B, C, D, Q]])
     vol = tet_volumes(X, tets)
     tets[vol < 0] = tets[vol < 0][:, [0, 2, 1, 3]]
-    mesh = containers.VolumeMesh(X, tets, np.array([1, 1, 0, 0, 0]), ["soft_tissue", "lig"], ["soft_tissue", "ligament"])
+    mesh = containers.VolumeMesh(X, tets, np.array([1, 1, 0, 0, 0]), ["soft_tissue", "lig"],
+                                 ["soft_tissue", "ligament"])
     before = np.bincount(mesh.region, weights=np.abs(tet_volumes(X, tets)), minlength=2)
     assert degenerate(X, tets).sum() == 1
     assert heal.flip_flat_tets(mesh) == 1

@@ -14,7 +14,8 @@ from flatfoot.io import paths
 
 def test_flatfoot_run_writes_the_chapters_files_and_load_stage_reads_them_back(phantom_dir, tmp_path):
     """`flatfoot run PATIENT --profile ci --until surfaces` writes chapter 1's files under build/ci/, with a progress
-    line; they read back closed and as the run reported them, and a stage that has not run is refused naming its folder."""
+    line; they read back closed and as the run reported them, and a stage that has not run is refused naming its
+    folder."""
     run = subprocess.run([sys.executable, "-m", "flatfoot.cli", "run", str(phantom_dir), "--profile", "ci",
                           "--until", "surfaces", "--build", str(tmp_path)], capture_output=True, text=True,
                          cwd=paths.ROOT, timeout=600)

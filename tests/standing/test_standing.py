@@ -149,9 +149,11 @@ def test_an_attenuated_arch_stabiliser_is_reweighted_not_reassembled_and_a_tendo
     st0, st1 = (integrate.static_equilibrium(m.model) for m in (base, weak))
     assert st0.contact_f.sum() == pytest.approx(40.0) and st1.contact_f.sum() == pytest.approx(40.0)
     with pytest.raises(ValueError, match="spring_ligament"):
-        standing.build(mesh, tendons, 40.0, up, standing.StandingParams(stabiliser_stiffness=(("spring_ligament", 0.5),)))
+        standing.build(mesh, tendons, 40.0, up, standing.StandingParams(
+            stabiliser_stiffness=(("spring_ligament", 0.5),)))
     with pytest.raises(ValueError, match="tibialis_posterior"):
-        standing.build(mesh, tendons, 40.0, up, standing.StandingParams(tendon_force_scale=(("tibialis_posterior", 0.5),)))
+        standing.build(mesh, tendons, 40.0, up, standing.StandingParams(
+            tendon_force_scale=(("tibialis_posterior", 0.5),)))
 
 
 def test_a_shared_stepper_gives_the_runs_of_fresh_ones_and_is_reused_only_for_the_same_step_matrix(block_foot):

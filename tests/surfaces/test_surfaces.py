@@ -6,10 +6,14 @@ import numpy as np
 import pytest
 import trimesh
 
+from flatfoot import surfaces
 from flatfoot.geometry import proximity
 from flatfoot.patient import bones as canon
 from flatfoot.surfaces import gaps, segments
 from flatfoot.surfaces.repair import SurfaceError, repair_surface
+
+#: The phantom's small surfaces (the class defaults before they became the paper profile's, bar the budget).
+SMALL = surfaces.SurfaceParams(surface_node_budget=3000, skin_node_weight=0.4, nodes_per_attachment=0)
 
 
 def test_repair_drops_the_stray_sliver_of_distal_phalanx_5(default_patient):
@@ -154,7 +158,7 @@ def phantom_prepared(phantom):
     """Chapter 1 on the phantom at the ci profile's budget."""
     from flatfoot import surfaces
 
-    return surfaces.prepare_surfaces(phantom, surfaces.SurfaceParams(surface_node_budget=3000, skin_node_weight=0.4, nodes_per_attachment=0), verbose=False)
+    return surfaces.prepare_surfaces(phantom, SMALL, verbose=False)
 
 
 def test_prepare_surfaces_on_the_phantom(phantom_prepared):
@@ -290,6 +294,7 @@ def test_hausdorff_distance_finds_a_hole_inside_a_face_whatever_ran_before():
     the holed one is the hole's centre, 2 mm away, off every edge of the square, so only face samples find it.
     MeshLab's own face sampling gave 1.71-1.89 mm in four calls, one after another; ours gives one value however
     MeshLab's generator has moved on, and each seed comes within 0.5 mm of 2 mm (about 107 samples fall in the hole)."""
+    from flatfoot.interfaces import pymeshlab as vcg
     from flatfoot.surfaces import simplify
 
     square = trimesh.Trimesh([[0, 0, 0], [10, 0, 0], [10, 10, 0], [0, 10, 0]], [[0, 1, 3], [1, 2, 3]], process=False)
@@ -301,7 +306,7 @@ def test_hausdorff_distance_finds_a_hole_inside_a_face_whatever_ran_before():
     holed = trimesh.Trimesh(np.c_[x.ravel(), y.ravel(), np.zeros(121)], faces, process=False)
     first = simplify.hausdorff_mm(square, holed)
     for _ in range(3):
-        simplify._meshset(holed).generate_sampling_montecarlo(samplenum=500)  # moves MeshLab's generator on
+        vcg.meshset(holed).generate_sampling_montecarlo(samplenum=500)  # moves MeshLab's generator on
         assert simplify.hausdorff_mm(square, holed) == first
     assert all(1.5 < simplify.hausdorff_mm(square, holed, seed=s) <= 2.0 for s in range(4))
     assert simplify.hausdorff_mm(holed, square) == simplify.hausdorff_mm(square, holed)  # symmetric
