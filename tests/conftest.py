@@ -7,7 +7,9 @@ import shutil
 import subprocess
 from pathlib import Path
 
+import numpy as np
 import pytest
+import trimesh
 
 from flatfoot import config
 from flatfoot.io import datasets, paths
@@ -76,3 +78,28 @@ def make(*args: str) -> subprocess.CompletedProcess:
     env = {k: v for k, v in os.environ.items() if not k.startswith("MAKE")}
     return subprocess.run(["make", "--no-print-directory", *args], cwd=paths.ROOT, capture_output=True, text=True,
                           env=env, timeout=900)
+
+
+def grid_box(lo, hi, h: float) -> trimesh.Trimesh:
+    """A closed box surface triangulated on the global grid of spacing ``h`` with each square split along its
+    (min corner, max corner) diagonal, so that two boxes on one grid share identical triangles where they touch."""
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    tris = []
+    for k in range(3):
+        i, j = [a for a in range(3) if a != k]
+        u = np.arange(lo[i], hi[i] + h / 2, h)
+        v = np.arange(lo[j], hi[j] + h / 2, h)
+        for side in (lo[k], hi[k]):
+            for u0, u1 in zip(u[:-1], u[1:]):
+                for v0, v1 in zip(v[:-1], v[1:]):
+                    q = np.zeros((4, 3))
+                    q[:, k] = side
+                    q[:, i] = [u0, u1, u1, u0]
+                    q[:, j] = [v0, v0, v1, v1]
+                    tris += [q[[0, 1, 2]], q[[0, 2, 3]]]
+    tris = np.array(tris)
+    m = trimesh.Trimesh(tris.reshape(-1, 3), np.arange(len(tris) * 3).reshape(-1, 3))
+    m.merge_vertices(digits_vertex=9)
+    trimesh.repair.fix_normals(m)
+    assert m.is_watertight and m.volume > 0
+    return m

@@ -63,6 +63,17 @@ def node_sets(mesh: VolumeMesh, plc: PLC, cut_point: np.ndarray, cut_normal: np.
     mesh.node_sets = sets
 
 
+def plantar_faces(mesh: VolumeMesh, neighbours=None) -> np.ndarray:
+    """The outer faces ``(k, 3)`` whose three nodes are all contact candidates, as indices into
+    ``mesh.node_sets["plantar"]``: the sole's triangles, over which a nodal field (pressure) is drawn."""
+    plantar = mesh.node_sets["plantar"]
+    *_, bnd = neighbours or face_neighbours(mesh.tets)
+    local = np.full(len(mesh.nodes_mm), -1)
+    local[plantar] = np.arange(len(plantar))
+    tri = local[bnd[:, 1:]]
+    return tri[(tri >= 0).all(axis=1)]
+
+
 def shared_nodes(mesh: VolumeMesh) -> np.ndarray:
     """(r, r) number of nodes each pair of regions shares (the diagonal: each region's own node count)."""
     n_regions = len(mesh.regions)

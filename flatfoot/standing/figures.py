@@ -1,5 +1,6 @@
 """Figures of balanced standing: force balance and energy over time, Fig. 4a (nodal plantar pressure on the foot
-outline) and a pressure platform's picture with its banded colour scale (tooling.md §5)."""
+outline), the pressure interpolated over the sole, and a pressure platform's picture with its banded colour scale
+(tooling.md §5)."""
 
 from __future__ import annotations
 
@@ -11,6 +12,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.colors import BoundaryNorm  # noqa: E402
+from matplotlib.tri import Triangulation  # noqa: E402
 
 from flatfoot.fe.integrate import History  # noqa: E402
 from flatfoot.io import atomic  # noqa: E402
@@ -63,9 +65,38 @@ def fig4a(s: np.ndarray, v_mm: np.ndarray, p_kPa: np.ndarray, length_mm: float, 
     return atomic.write_figure(fig, path, bbox_inches="tight")
 
 
+def pressure_map(s: np.ndarray, v_mm: np.ndarray, p_kPa: np.ndarray, length_mm: float, triangles: np.ndarray,
+                 path: str | Path, title: str | None = None) -> Path:
+    """Plantar pressure as pedobarography draws it: (a) the nodal pressure (kPa) interpolated linearly over the
+    sole's triangles (``triangles``: rows of indices into the plantar nodes) on the banded scale, white below the
+    first band; (b) the same nodes as dots, those in contact coloured. Seen from above, heel at the bottom, medial
+    on the left for a right foot."""
+    cmap = plt.get_cmap("jet", len(BANDS_KPA) - 1).with_extremes(under="white")
+    norm = BoundaryNorm(BANDS_KPA, cmap.N, clip=False)
+    x, y = -np.asarray(v_mm, float), np.asarray(s, float) * length_mm
+    fig, (a, b) = plt.subplots(1, 2, figsize=(7.6, 6.5), dpi=130, sharex=True, sharey=True)
+    tri = Triangulation(x, y, np.asarray(triangles))
+    top = max(float(p_kPa.max()), BANDS_KPA[-1])
+    levels = [lev for lev in BANDS_KPA if lev > 0] + [top * 1.0001]
+    a.triplot(tri, color="0.85", lw=0.3)
+    im = a.tricontourf(tri, np.asarray(p_kPa, float), levels=levels, cmap=cmap, norm=norm)
+    a.set_title(f"(a) interpolated over the sole, peak {p_kPa.max():.0f} kPa", fontsize=9)
+    b.scatter(x, y, s=5, color="0.85")
+    on = p_kPa > 0
+    b.scatter(x[on], y[on], c=p_kPa[on], s=9, cmap=cmap, norm=norm)
+    b.set_title(f"(b) nodes in contact: {int(on.sum())} of {len(on)}", fontsize=9)
+    for ax in (a, b):
+        ax.set_aspect("equal")
+        ax.set_xlabel("medial ← → lateral (mm)")
+    a.set_ylabel("from the heel (mm)")
+    _banded(b, fig, im)
+    if title:
+        fig.text(0.01, 0.005, title, fontsize=5)
+    return atomic.write_figure(fig, path, bbox_inches="tight")
+
+
 def _platform_panel(ax, grid: SensorGrid, heading: str):
-    cmap = plt.get_cmap("jet", len(BANDS_KPA) - 1).copy()
-    cmap.set_under("white")
+    cmap = plt.get_cmap("jet", len(BANDS_KPA) - 1).with_extremes(under="white")
     norm = BoundaryNorm(BANDS_KPA, cmap.N, clip=False)
     P = np.where(grid.force_N > 0, grid.pressure_kPa, -1.0)
     im = ax.pcolormesh(-grid.v_edges_mm, grid.u_edges_mm, P, cmap=cmap, norm=norm)

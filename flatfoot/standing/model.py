@@ -186,7 +186,10 @@ def key_figures(c: dict, res: dict) -> dict:
            "force_balance_error_pct": c["force_balance_error_pct"],
            "reaction_balance_error_pct": c["reaction_balance_error_pct"]}
     out.update({f"{k}_share_pct": float(v["share_pct"]) for k, v in regions.items()})
-    out.update(arch_index=res["arch_index"], sensor_peak_pressure_kPa=float(res["grid"].pressure_kPa.max()))
+    total = float(np.sum(res["force_N"]))
+    out.update(arch_index=res["arch_index"], sensor_peak_pressure_kPa=float(res["grid"].pressure_kPa.max()),
+               # the sensors' forces summed against the contact force: the emulation shares, never adds or loses
+               sensor_force_error_pct=100 * abs(float(res["grid"].force_N.sum()) - total) / total if total else 0.0)
     return out
 
 

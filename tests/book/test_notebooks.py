@@ -32,7 +32,8 @@ SUMMARY_KEYS = {
                        "max_radius_edge", "max_region_volume_error_pct", "n_duplicate_nodes", "meshing_time_s"},
     "05_balanced_standing": {"peak_pressure_kPa", "mean_pressure_kPa", "contact_area_cm2", "contact_force_N",
                              "body_weight_N", "force_balance_error_pct", "rearfoot_share_pct", "midfoot_share_pct",
-                             "forefoot_share_pct", "arch_index", "sensor_peak_pressure_kPa", "settled", "run_time_s"},
+                             "forefoot_share_pct", "arch_index", "sensor_peak_pressure_kPa", "sensor_force_error_pct",
+                             "settled", "run_time_s"},
     "06_validation": {
         "peak_pressure_kPa", "peak_pressure_kPa_band_low", "peak_pressure_kPa_band_high", "contact_area_cm2",
         "contact_area_cm2_band_low", "rearfoot_share_pct", "midfoot_share_pct", "forefoot_share_pct", "arch_index",
@@ -111,6 +112,7 @@ def test_notebooks_run_on_ci_profile(patient, patient_id):
     st = summary(patient_id, "05_balanced_standing")  # issue 7's physics checks, on the ci profile
     assert st["force_balance_error_pct"] <= 0.5 and st["reaction_balance_error_pct"] <= 0.5
     assert st["kinetic_decays"] is True and st["contact_force_N"] == pytest.approx(st["body_weight_N"], rel=5e-3)
+    assert st["sensor_force_error_pct"] < 0.5  # issue 32: the emulated platform conserves the contact force
     va = summary(patient_id, "06_validation")  # issue 7's validation chapter on the ci profile
     assert va["n_mesh_levels"] == 3 and va["settled_by_t_end"] is True and va["max_numerical_factor_change_pct"] < 1
     root = paths.ROOT / "build" / "ci"

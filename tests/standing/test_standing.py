@@ -6,11 +6,12 @@ import dataclasses
 
 import numpy as np
 import pytest
-from test_volume import _grid_box
+from conftest import grid_box as _grid_box
 
 from flatfoot import standing
 from flatfoot.fe import integrate
 from flatfoot.mesh import containers, node_sets, volume
+from flatfoot.standing import figures as standing_figures
 
 
 @pytest.fixture(scope="module")
@@ -50,6 +51,25 @@ def test_static_standing_balances_body_weight_and_the_shank_reaction(block_foot,
     centre = np.linalg.norm(mesh.nodes_mm[sm.plantar][:, :2], axis=1) < 8
     assert res["p_kPa"][centre].mean() > res["p_kPa"][~centre].mean()
 
+
+
+def test_the_sole_is_drawn_over_its_own_triangles_and_the_sensors_conserve_the_contact_force(block_foot, tmp_path):
+    """The sole's triangles (outer faces of contact candidates) tile the block's 40 × 40 mm base, on the 4 mm grid:
+    200 triangles whose area is the candidates' tributary area. The emulated platform shares each node's force
+    among the sensors its area covers, so the sensors' sum is the contact force, and the map is drawn from them."""
+    mesh, tendons = block_foot
+    tri = node_sets.plantar_faces(mesh)
+    X = mesh.nodes_mm[mesh.node_sets["plantar"]][tri]
+    area = 0.5 * np.linalg.norm(np.cross(X[:, 1] - X[:, 0], X[:, 2] - X[:, 0]), axis=1)
+    assert len(tri) == 200 and np.isclose(area.sum(), 1600.0) and np.isclose(mesh.plantar_area_mm2.sum(), 1600.0)
+    sm = standing.build(mesh, tendons, 40.0, np.array([0, 0, 1.0]), standing.StandingParams())
+    st = integrate.static_equilibrium(sm.model)
+    res = standing.plantar_result(sm, st, np.array([1.0, 0, 0]), sensor_pitch_mm=3.0)  # sensors off the node grid
+    figures = standing.key_figures(standing.checks(sm, st), res)
+    assert figures["sensor_force_error_pct"] < 1e-9 and res["grid"].force_N.sum() == pytest.approx(40.0, rel=1e-12)
+    path = standing_figures.pressure_map(res["s"], res["v_mm"], res["p_kPa"], res["axis"].length_mm, tri,
+                                         tmp_path / "map.png")
+    assert path.stat().st_size > 10_000
 
 def test_half_body_weight_halves_the_contact_force(block_foot):
     mesh, tendons = block_foot

@@ -7,7 +7,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import trimesh
-from test_volume import _grid_box
+from conftest import grid_box as _grid_box
 
 from flatfoot import config, pipeline, standing
 from flatfoot.geometry import levelset
