@@ -122,7 +122,7 @@ $(foreach c,00 04 07,$(if $(call chapter,$(c)),$(eval $(call chapter,$(c)): | $(
 BOOK := book/_build/html/.built-$(PROFILE)-$(PATIENT_NAME)
 book: $(BOOK)
 $(BOOK): $(EXECUTED) $(wildcard book/*.md book/*.yml) | $(ENV)
-	@rm -rf book/executed && mkdir -p book/executed && cp $(EXECUTED) book/executed/
+	@rm -rf book/executed && $(PY) -m flatfoot.cli book-copy $(EXECUTED) --dest book/executed
 	@rm -f book/_build/html/.built-*
 	$(VENV)/bin/jupyter-book build book --keep-going --quiet
 	$(PY) -m flatfoot.cli check-html book/_build/html

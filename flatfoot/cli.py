@@ -7,12 +7,18 @@ from __future__ import annotations
 
 import argparse
 import json
-import re
 import sys
 from pathlib import Path
 
 from flatfoot import config, pipeline, reproducibility
 from flatfoot.bench import main as bench_main
+from flatfoot.book_checks import (
+    copy_for_book,
+    executed_problems,
+    html_problems,
+    machine_path_problems,
+    stripped_problems,
+)
 from flatfoot.io import atomic, datasets, paths
 from flatfoot.patient import PatientError, load_patient
 from flatfoot.patient.phantom import write_phantom
@@ -69,52 +75,11 @@ def _fetch(args) -> int:
     return 0
 
 
-def executed_problems(path: Path) -> list[str]:
-    """Error outputs or tracebacks in an executed notebook, one line each."""
-    nb = json.loads(path.read_text())
-    problems = []
-    for k, cell in enumerate(nb.get("cells", [])):
-        for out in cell.get("outputs", []):
-            text = "".join(out.get("text", "")) if isinstance(out.get("text", ""), list) else out.get("text", "")
-            if out.get("output_type") == "error":
-                problems.append(f"{path}: cell {k}: {out.get('ename')}: {out.get('evalue')}")
-            elif "Traceback (most recent call last)" in text:
-                problems.append(f"{path}: cell {k}: a traceback in the {out.get('name', 'output')} stream")
-    return problems
-
-
 def _check_executed(args) -> int:
     problems = [p for f in args.notebooks for p in executed_problems(Path(f))]
     for p in problems:
         print(p, file=sys.stderr)
     return 1 if problems else 0
-
-
-#: Remote scripts or stylesheets: the book must load nothing from the network.
-REMOTE_ASSET = re.compile(r"""<(?:script[^>]*\ssrc|link[^>]*\shref)=["'](?:https?:)?//[^"']+["']""", re.I)
-
-
-def html_problems(root: Path) -> list[str]:
-    """Remote assets, tracebacks or error outputs in the built HTML pages, one line each."""
-    problems = []
-    for page in sorted(root.rglob("*.html")):
-        html = page.read_text(errors="replace")
-        for m in REMOTE_ASSET.finditer(html):
-            if m.group(0).lower().startswith("<link") and "stylesheet" not in html[m.start():m.start() + 300]:
-                continue  # a plain hyperlink-like <link rel="canonical"> is no asset
-            problems.append(f"{page}: loads a remote asset: {m.group(0)[:120]}")
-        if "Traceback (most recent call last)" in html or 'class="output traceback' in html:
-            problems.append(f"{page}: contains a traceback")
-    return problems
-
-
-def stripped_problems(path: Path) -> list[str]:
-    """What keeps a notebook from being stored as the project keeps them: without outputs or execution counts."""
-    nb = json.loads(Path(path).read_text())
-    return [f"{path}: cell {k} has {what} (store notebooks without outputs: run the cell clear, or nbstripout)"
-            for k, cell in enumerate(nb["cells"]) if cell["cell_type"] == "code"
-            for what in (["outputs"] if cell.get("outputs") else []) + (["an execution count"]
-                                                                        if cell.get("execution_count") else [])]
 
 
 def _check_stripped(args) -> int:
@@ -124,8 +89,13 @@ def _check_stripped(args) -> int:
     return 1 if problems else 0
 
 
+def _book_copy(args) -> int:
+    copy_for_book([Path(p) for p in args.notebooks], Path(args.dest))
+    return 0
+
+
 def _check_html(args) -> int:
-    problems = html_problems(Path(args.root))
+    problems = html_problems(Path(args.root)) + machine_path_problems(Path(args.root))
     for p in problems:
         print(p, file=sys.stderr)
     pages = len(list(Path(args.root).rglob("*.html")))
@@ -180,6 +150,10 @@ def main(argv: list[str] | None = None) -> int:
     p = sub.add_parser("check-stripped", help="fail if a notebook is stored with outputs")
     p.add_argument("notebooks", nargs="+")
     p.set_defaults(run=_check_stripped)
+    p = sub.add_parser("book-copy", help="copy executed notebooks for the book (without their stderr streams)")
+    p.add_argument("notebooks", nargs="+")
+    p.add_argument("--dest", required=True)
+    p.set_defaults(run=_book_copy)
     p = sub.add_parser("check-html", help="fail if the built book loads remote assets or shows tracebacks")
     p.add_argument("root")
     p.set_defaults(run=_check_html)

@@ -7,7 +7,13 @@ import json
 import nbformat
 import pytest
 
-from flatfoot.cli import executed_problems, html_problems, stripped_problems
+from flatfoot.book_checks import (
+    copy_for_book,
+    executed_problems,
+    html_problems,
+    machine_path_problems,
+    stripped_problems,
+)
 from flatfoot.io import atomic, paths
 
 
@@ -124,3 +130,28 @@ def test_notebooks_are_stored_without_outputs_and_a_stored_output_is_caught(tmp_
                                        "clear, or nbstripout)",
                                        f"{path}: cell 1 has an execution count (store notebooks without outputs: run "
                                        "the cell clear, or nbstripout)"]
+
+
+def test_the_books_copies_drop_stderr_and_a_page_naming_the_build_folder_is_caught(tmp_path):
+    """The book offers the executed notebooks for download: their copies keep every output but the stderr streams,
+    which the pages already hide and where library warnings name this machine's folders; check-html then refuses any
+    file of the built book that still names the folder it was built in."""
+    nb = nbformat.v4.new_notebook()
+    cell = nbformat.v4.new_code_cell("import x")
+    cell.outputs = [nbformat.v4.new_output("stream", name="stderr", text=f"{paths.ROOT}/.venv/x.py: Warning\n"),
+                    nbformat.v4.new_output("stream", name="stdout", text="3 bones\n")]
+    nb.cells = [cell]
+    src = tmp_path / "run" / "05_x.ipynb"
+    src.parent.mkdir()
+    nbformat.write(nb, src)
+    (copied,) = copy_for_book([src], tmp_path / "book")
+    outs = nbformat.read(copied, as_version=4).cells[0].outputs
+    assert [o["name"] for o in outs] == ["stdout"] and outs[0]["text"] == "3 bones\n"
+    site = tmp_path / "html"
+    (site / "_sources").mkdir(parents=True)
+    (site / "index.html").write_text("<p>fine</p>")
+    (site / "_sources" / "05_x.ipynb").write_text(src.read_text())
+    assert machine_path_problems(site) == [f"{site / '_sources' / '05_x.ipynb'}: names the build machine's folder "
+                                           f"{paths.ROOT}"]
+    (site / "_sources" / "05_x.ipynb").write_text(copied.read_text())
+    assert machine_path_problems(site) == []
