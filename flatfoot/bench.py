@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from flatfoot import config, connective, reproducibility, standing, surfaces
+from flatfoot import config, pipeline, reproducibility, standing
 from flatfoot.fe import (
     assembly,
     constraints,
@@ -32,8 +32,7 @@ from flatfoot.fe import (
 from flatfoot.fe.reference_meshes import foot_like_mesh
 from flatfoot.fe.verification import skfem_stiffness
 from flatfoot.io import paths
-from flatfoot.mesh import volume_io
-from flatfoot.patient import frame, inventory, load_patient
+from flatfoot.patient import inventory, load_patient
 from flatfoot.patient.phantom import write_phantom
 
 #: (edge of the remeshed skin mm, TetGen max volume mm³) for the two FE benchmark sizes
@@ -120,16 +119,15 @@ def _timed(label: str, fn, rows: list, target: str = ""):
 def standing_rows(profile: str, patient_id: str = "bodyparts3d_right_foot") -> list[tuple[str, str, str]]:
     """The balanced-standing run on the default foot's chapter-3 mesh at the profile's step (issue 7: ≤ 15 s on
     2 cores for the paper profile), built and run in this process; needs the chapters run (``make book``)."""
-    root = paths.BUILD if profile == "paper" else paths.BUILD / profile
-    runs = root / "runs" / patient_id
-    if not (runs / "03_volume_mesh" / "volume_mesh.npz").is_file():
+    root = pipeline.build_root(profile)
+    if not (root / "runs" / patient_id / pipeline.CHAPTERS["mesh"] / "volume_mesh.npz").is_file():
         return [(f"standing, {patient_id}: not measured", "", f"run `make book PROFILE={profile}` first")]
+    patient = load_patient(paths.DATA / "patients" / patient_id)
+    s, c = pipeline.load_stage(patient, "surfaces", root), pipeline.load_stage(patient, "connective", root)
+    mesh = pipeline.load_stage(patient, "mesh", root)
     prof = config.load_profile(profile)
-    bones = surfaces.load_prepared(runs / "01_surface_meshes")[0]
-    _, tendons = connective.load_saved(runs / "02_connective_tissue")
-    mesh = volume_io.load(runs / "03_volume_mesh")
-    axes = frame.plantar_frame(bones)
-    body_weight = load_patient(paths.DATA / "patients" / patient_id).subject.body_weight_N
+    tendons, axes = c.tendons, s.axes
+    body_weight = patient.subject.body_weight_N
     p = prof.standing
     t0 = time.perf_counter()
     sm = standing.build(mesh, tendons, body_weight, axes.up, p)
