@@ -44,6 +44,7 @@ import trimesh
 
 from flatfoot.io import datasets
 from flatfoot.patient import bones as canon
+from flatfoot.patient import frame
 
 #: Accepted length units and their factor to millimetres.
 LENGTH_UNITS_MM = {"mm": 1.0, "millimetre": 1.0, "millimeter": 1.0, "cm": 10.0, "m": 1000.0, "metre": 1000.0,
@@ -267,6 +268,15 @@ def load_patient(folder: str | Path) -> Patient:
         if name in doc["bones"]:
             bone_files[name] = _resolve(toml, base, f"[bones] {name}", doc["bones"][name])
             meshes[name] = load_mesh(bone_files[name], f"bone '{name}'", scale, mirror)
+
+    found, rays, shank = frame.handedness(meshes)
+    if found != "right":  # for side = "left" the bones are mirrored above: a right foot either way, or a mismatch
+        what = {"left": "are a left foot" if side == "right" else "are a right foot", "unclear": "show no clear side"}
+        fix = (f'set [subject] side = "{"left" if side == "right" else "right"}"' if found == "left"
+               else "check that every bone file holds the bone it is named for")
+        _fail(toml, f"[subject] side = {side!r}, but the bones {what[found]} (the first metatarsal {rays:+.0f} mm "
+                    f"medial of the fifth and the fibula {shank:+.0f} mm medial of the tibia, in a right foot's frame"
+                    f"{' after the mirror of a left foot' if mirror else ''}); {fix}")
 
     skin = skin_file = None
     if "skin" in doc:

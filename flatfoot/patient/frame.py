@@ -54,6 +54,21 @@ def foot_axes(bones: dict[str, trimesh.Trimesh]) -> FootAxes:
     return FootAxes(heel, up, long, np.cross(up, long))
 
 
+def handedness(bones: dict[str, trimesh.Trimesh]) -> tuple[str, float, float]:
+    """Which foot the bones are, from two independent signs in the coarse frame of :func:`foot_axes` (whose
+    ``medial`` = up × long is medial for a right foot): the first metatarsal lies medial of the fifth, and the
+    fibula lateral of the tibia. Returns ("right" | "left" | "unclear", MT1 − MT5 and fibula − tibia along that
+    axis in the bones' length unit); "unclear" when the two signs disagree."""
+    ax = foot_axes(bones)
+    rays = float((_centroid([bones["metatarsal_1"]]) - _centroid([bones["metatarsal_5"]])) @ ax.medial)
+    shank = float((_centroid([bones["fibula"]]) - _centroid([bones["tibia"]])) @ ax.medial)
+    if rays > 0 and shank < 0:
+        return "right", rays, shank
+    if rays < 0 and shank > 0:
+        return "left", rays, shank
+    return "unclear", rays, shank
+
+
 def foot_length_mm(bones: dict[str, trimesh.Trimesh], skin: trimesh.Trimesh | None = None) -> float:
     """Heel-to-toe length along ``long``: of the skin below the top of the talus, else of the foot bones."""
     axes = foot_axes(bones)

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import trimesh
 
 from flatfoot.patient import PatientError, load_patient
 from flatfoot.patient import bones as canon
@@ -122,16 +123,43 @@ def test_units_are_converted_to_mm(patient_copy, phantom):
     assert any("from m to mm" in n for n in p.notes)
 
 
-def test_left_foot_is_mirrored_to_a_right_foot(patient_copy, phantom):
+def _mirror_files(folder: Path) -> None:
+    """Rewrite every surface file of ``folder`` as its mirror image (x → −x, winding flipped): a left foot."""
+    for path in [*(folder / "bones").glob("*.stl"), *(folder / "skin").glob("*.stl")]:
+        m = trimesh.load_mesh(path)
+        m.vertices[:, 0] *= -1.0
+        m.invert()
+        m.export(path)
+
+
+def test_a_left_foot_is_mirrored_to_the_right_foot_it_is_the_image_of(patient_copy, phantom):
+    _mirror_files(patient_copy)
     edit_toml(patient_copy, r'^side = .*$', 'side = "left"')
     p = load_patient(patient_copy)
     assert p.mirrored and any("mirrored" in n for n in p.notes)
-    for name in ("calcaneus", "metatarsal_1"):
+    for name in ("calcaneus", "metatarsal_1", "fibula"):
         a, b = p.bones[name], phantom.bones[name]
-        np.testing.assert_allclose(a.vertices[:, 0], -b.vertices[:, 0])
-        np.testing.assert_allclose(a.vertices[:, 1:], b.vertices[:, 1:])
-        # the reflection keeps the surface closed and outward-wound: the same positive volume
-        assert a.is_watertight and a.volume == pytest.approx(b.volume, rel=1e-9) and a.volume > 0
+        va, vb = (m.vertices[np.lexsort(m.vertices.T)] for m in (a, b))  # the files' vertex order may differ
+        np.testing.assert_allclose(va, vb, atol=1e-4)  # the mirror of the mirror, to the STL files' float32
+        assert a.is_watertight and a.volume == pytest.approx(b.volume, rel=1e-6) and a.volume > 0
+
+
+@pytest.mark.parametrize("mirror, side, found", [(True, "right", "are a left foot"),
+                                                 (False, "left", "are a right foot")])
+def test_a_side_the_bones_contradict_is_refused_naming_both(patient_copy, mirror, side, found):
+    """A left foot labelled right built as a right foot with its medial axis pointing lateral (issue 38: MT1 head
+    61 mm lateral, fewer structures, no warning). Both signs are read from the bones: the first metatarsal against
+    the fifth, and the fibula against the tibia."""
+    if mirror:
+        _mirror_files(patient_copy)
+    if side != "right":  # the phantom says right
+        edit_toml(patient_copy, r'^side = .*$', f'side = "{side}"')
+    with pytest.raises(PatientError) as err:
+        load_patient(patient_copy)
+    msg = str(err.value)
+    other = "left" if side == "right" else "right"
+    assert msg.startswith(f"{patient_copy / 'patient.toml'}: [subject] side = '{side}', but the bones {found}")
+    assert "first metatarsal -" in msg and "fibula +" in msg and msg.endswith(f'set [subject] side = "{other}"')
 
 
 def test_default_patient_loads_with_credit(default_patient):
