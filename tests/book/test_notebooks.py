@@ -47,6 +47,7 @@ SUMMARY_KEYS = {
         "n_variants_checks_pass", "best_variant", "best_variant_criterion", "n_trends_tested", "n_trends_agreeing",
         "sweep_table", "none_peak_pressure_kPa", "none_joint_von_mises_mean_kPa", "none_checks_pass"},
     "04_fe_formulation": {"K_vs_skfem_rel_diff", "patch_test_max_error", "bar_rel_error", "csm_decay_max_deviation",
+                          "hertz_radius_rel_error", "hertz_peak_rel_error",
                           "block_force_balance_error_pct", "assembly_s", "factorisation_s", "solve_step_s", "solver"},
 }
 
@@ -104,6 +105,7 @@ def test_notebooks_run_on_ci_profile(patient, patient_id):
     assert fe["K_vs_skfem_rel_diff"] < 1e-12 and fe["patch_test_max_error"] < 1e-15 and fe["bar_rel_error"] < 1e-10
     assert fe["csm_decay_max_deviation"] < 2e-3 and fe["block_force_balance_error_pct"] < 0.5
     assert fe["solver"].startswith(("pardiso", "cholmod", "superlu"))
+    assert fe["hertz_radius_rel_error"] < 0.05 and fe["hertz_peak_rel_error"] < 0.05  # issue 32: contact vs Hertz
     vm = summary(patient_id, "03_volume_mesh")  # the ci profile's checks of the mesh (sizes are the paper's)
     assert vm["n_inverted_tets"] == 0 and vm["n_degenerate_tets"] == 0 and vm["n_duplicate_nodes"] == 0
     assert vm["max_region_components"] == 1
