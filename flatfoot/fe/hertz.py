@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
+import trimesh
 from scipy.spatial import ConvexHull
 
 from flatfoot.fe import assembly, constraints, contact, integrate
@@ -78,14 +79,12 @@ def graded_hemisphere(radius_m: float, h_pole_m: float, growth: float = 1.15, h_
 
 def _ball(centre: np.ndarray, radius: float, h: float) -> tuple[np.ndarray, np.ndarray]:
     """A closed sphere surface of about edge ``h`` (an icosphere, outward)."""
-    import trimesh
-
     k = int(np.clip(np.ceil(np.log2(1.1 * radius / h)), 1, 6))
     m = trimesh.creation.icosphere(subdivisions=k, radius=radius)
     return np.asarray(m.vertices) + centre, np.asarray(m.faces)
 
 
-def mesh(case: HertzCase, h_pole_m: float, growth: float = 1.15, zones: tuple[tuple[float, float], ...] = (),
+def mesh(case: HertzCase, h_pole_m: float, growth: float = 1.06, zones: tuple[tuple[float, float], ...] = (),
          quality: float = 1.5, gap: float = 0.15) -> tuple[np.ndarray, np.ndarray]:
     """The graded hemisphere filled by TetGen, with ``zones``: nested balls (radius, largest edge, both in units
     of Hertz's a) on the axis above the pole, the k-th (outermost first) ``gap``·(k + 1)·a above it, inside which
@@ -126,7 +125,7 @@ def mesh(case: HertzCase, h_pole_m: float, growth: float = 1.15, zones: tuple[tu
 
 
 def solve(case: HertzCase = HertzCase(), h_pole_m: float = 2.5e-4, growth: float = 1.06,
-          zones: tuple[tuple[float, float], ...] = ((1.5, 0.12), (4.0, 0.3)), quality: float = 1.5) -> dict:
+          zones: tuple[tuple[float, float], ...] = ((1.5, 0.2), (4.0, 0.5)), quality: float = 1.5) -> dict:
     """The hemisphere pressed on the ground, solved statically; its contact radius and peak pressure beside
     Hertz's. The FE contact radius is the one of the contact forces' second moment: for Hertz's pressure
     ⟨r²⟩ = ∫ r² p dA / F = (2/5) a², so a = √(5⟨r²⟩/2), which the edge nodes, where the pressure falls to zero
@@ -147,7 +146,8 @@ def solve(case: HertzCase = HertzCase(), h_pole_m: float = 2.5e-4, growth: float
     cand = np.flatnonzero(area > 0)
     pc = contact.area_penalty(cand, area[cand], case.k_pressure_Pa_per_m)
     zero = sp.csr_matrix(K.shape)
-    model = integrate.Model(nodes, K, zero, zero + sp.identity(K.shape[0], format="csr"),
+    # a static solve: no damping, and any positive inertia (the Model needs one; the static equilibrium ignores it)
+    model = integrate.Model(nodes, K, zero, sp.identity(K.shape[0], format="csr"),
                             constraints.fixed_nodes(top), None, pc, contact.Ground(force_N=case.force_N))
     st = integrate.static_equilibrium(model)
     f = st.contact_f
