@@ -2,17 +2,15 @@
 
 The pipeline runs one way, one subpackage per stage, each importing only the ones before it:
 
-========================  ===============================================================================
-:mod:`flatfoot.patient`   patient folder, canonical bones, anatomy tables, foot frame (chapter 0)
-:mod:`flatfoot.surfaces`  repaired, gapped, simplified closed surfaces (chapter 1, paper §II.A)
-:mod:`flatfoot.connective`  62 ligaments, 9 tendons, 6 fascia bands as volumes (chapter 2, §II.B)
-:mod:`flatfoot.mesh`      one conforming, region-tagged tetrahedral mesh (chapter 3, §II.C)
-:mod:`flatfoot.fe`        J_lambda, J_mu, K_ela, K_vis, M, CSM and contact, the integrator (chapter 4, §III)
-:mod:`flatfoot.standing`  balanced standing and plantar pressure (chapter 5, §IV)
-:mod:`flatfoot.pipeline`  the stages chained: run or load any stage for a patient
-:mod:`flatfoot.validation`  against the paper and the literature; sensitivity, convergence (chapter 6)
-:mod:`flatfoot.surgery`   operations as bone edits and the surgical sweep (chapter 7)
-========================  ===============================================================================
+* :mod:`flatfoot.patient` — patient folder, canonical bones, anatomy tables, foot frame (chapter 0)
+* :mod:`flatfoot.surfaces` — repaired, gapped, simplified closed surfaces (chapter 1, paper §II.A)
+* :mod:`flatfoot.connective` — 62 ligaments, 9 tendons, 6 fascia bands as volumes (chapter 2, §II.B)
+* :mod:`flatfoot.mesh` — one conforming, region-tagged tetrahedral mesh (chapter 3, §II.C)
+* :mod:`flatfoot.fe` — J_lambda, J_mu, K_ela, K_vis, M, CSM and contact, the integrator (chapter 4, §III)
+* :mod:`flatfoot.standing` — balanced standing and plantar pressure (chapter 5, §IV)
+* :mod:`flatfoot.pipeline` — the stages chained: run or load any stage for a patient
+* :mod:`flatfoot.validation` — against the paper and the literature; sensitivity, convergence (chapter 6)
+* :mod:`flatfoot.surgery` — operations as bone edits and the surgical sweep (chapter 7)
 
 beside :mod:`flatfoot.io` (files and places), :mod:`flatfoot.geometry` (shared geometry),
 :mod:`flatfoot.interfaces` (TetGen, pymeshlab, manifold3d, libigl, each wrapped once) and :mod:`flatfoot.config`
