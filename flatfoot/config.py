@@ -42,6 +42,7 @@ class BookParams:
     fe_mesh_edge_mm: float = 5.0  #: 04: the foot-like timing mesh (phantom skin remeshed to this edge)
     fe_mesh_max_volume_mm3: float = 35.0  #: 04: and TetGen's largest tet (about the paper's 66k tets)
     cantilever_levels: tuple[int, ...] = (1, 2, 4, 8)  #: 04: refinements of the cantilever convergence study
+    hertz_levels: tuple[int, ...] = (0, 1, 2)  #: 04: which of flatfoot.fe.hertz.LEVELS the Hertz check solves
     #: 03 builds and 06 solves the refinements of this profile's mesh (largest tet, mm³): about 3× and 10× the tets
     convergence_max_volume_mm3: tuple[float, ...] = (4.0, 0.9)
     strict: bool = False  #: 02: stop at the first structure that cannot be placed

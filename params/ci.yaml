@@ -15,6 +15,7 @@ book:
   fe_mesh_edge_mm: 9.0
   fe_mesh_max_volume_mm3: 300.0
   cantilever_levels: [1, 2, 4]
+  hertz_levels: [0]                      # the coarsest Hertz mesh (the suite solves all three in tests/fe)
   convergence_max_volume_mm3: [60.0, 20.0]
   step_check: false
   sensitivity_factors: ["p_coef (eq. 4)", "mass matrix", "time step"]   # a smoke test of the study

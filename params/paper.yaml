@@ -36,6 +36,7 @@ book:                                    # the chapters' own studies (flatfoot.c
   fe_mesh_edge_mm: 5.0                   # 04: foot-like timing mesh, ~66k tets
   fe_mesh_max_volume_mm3: 35.0
   cantilever_levels: [1, 2, 4, 8]
+  hertz_levels: [0, 1, 2]                # 04: the Hertz contact check on three meshes (21k, 35k, 100k tets)
   convergence_max_volume_mm3: [4.0, 0.9] # 03 builds and 06 solves these refinements (about 3x and 10x the tets)
   step_check: true                       # 05: a check run at a ten times smaller step
   sensitivity_factors: []                # 06: empty: every factor of data/sensitivity_factors.csv

@@ -16,6 +16,7 @@ import nbformat
 import pytest
 from conftest import make
 
+from flatfoot.book_checks import copy_for_book
 from flatfoot.io import paths
 
 NOTEBOOKS = sorted(p.stem for p in (paths.ROOT / "notebooks").glob("[0-9][0-9]_*.ipynb"))
@@ -88,7 +89,7 @@ def test_parameter_cells_declare_where_and_which_profile_not_its_values():
 @pytest.mark.notebooks
 @pytest.mark.parametrize("patient,patient_id", [("build/patients/phantom", "phantom"),
                                                  ("data/patients/bodyparts3d_right_foot", "bodyparts3d_right_foot")])
-def test_notebooks_run_on_ci_profile(patient, patient_id):
+def test_notebooks_run_on_ci_profile(patient, patient_id, tmp_path):
     # the surgical sweep's smoke test (ci.yaml: no surgery and LCL 8 mm) on the phantom; the default foot's ci
     # chapter 2 places too few structures for an operation to say anything, so it runs no surgery only
     extra = [] if patient_id == "phantom" else ["NB_ARGS=-y '{profile_overrides: {book: {surgery_variants: [none]}}}'"]
@@ -100,7 +101,8 @@ def test_notebooks_run_on_ci_profile(patient, patient_id):
         assert SUMMARY_KEYS[nb] <= set(got), f"{nb}: missing {SUMMARY_KEYS[nb] - set(got)}"
         executed = paths.ROOT / "build" / "executed" / "ci" / Path(patient).name / f"{nb}.ipynb"
         assert json.loads(executed.read_text())["metadata"]["kernelspec"]["name"] == "flatfoot"
-        assert str(paths.ROOT) not in executed.read_text(), f"{nb}: the page shows this machine's folders"
+        (copied,) = copy_for_book([executed], tmp_path)  # what the book renders and offers for download
+        assert str(paths.ROOT) not in copied.read_text(), f"{nb}: the page shows this machine's folders"
     fe = summary(patient_id, "04_fe_formulation")
     assert fe["K_vs_skfem_rel_diff"] < 1e-12 and fe["patch_test_max_error"] < 1e-15 and fe["bar_rel_error"] < 1e-10
     assert fe["csm_decay_max_deviation"] < 2e-3 and fe["block_force_balance_error_pct"] < 0.5
