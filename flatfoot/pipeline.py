@@ -22,7 +22,7 @@ import pandas as pd
 import trimesh
 
 from flatfoot import connective, standing, surfaces
-from flatfoot.io import paths
+from flatfoot.io import atomic, paths
 from flatfoot.mesh import containers, node_sets, volume, volume_io
 from flatfoot.patient import Patient, anatomy, frame, load_patient
 from flatfoot.patient.frame import FootAxes
@@ -92,13 +92,16 @@ def stage_dir(patient: Patient | str | Path, stage: str, root: str | Path) -> Pa
 
 def load_stage(patient: Patient | str | Path, stage: str, root: str | Path | None = None):
     """The outputs of ``stage`` read back from disk: :class:`Surfaces`, :class:`Connective`, the
-    :class:`~flatfoot.mesh.containers.VolumeMesh`, or chapter 5's summary (a dict). ``root``: the build root
-    (default: the paper profile's, :func:`build_root`). Raises :class:`StageMissing` when the stage has not run."""
+    :class:`~flatfoot.mesh.containers.VolumeMesh`, or standing's figures (a dict: chapter 5's ``summary.json``, or
+    the ``figures.json`` that :func:`run` writes). ``root``: the build root (default: the paper profile's,
+    :func:`build_root`). Raises :class:`StageMissing` when the stage has not run."""
     p = _patient(patient)
     root = Path(root) if root is not None else build_root()
     folder = stage_dir(p, stage, root)
     marker = {"surfaces": "shank_cut.json", "connective": "structures.csv", "mesh": "volume_mesh.npz",
               "standing": "summary.json"}[stage]
+    if stage == "standing" and not (folder / marker).exists():
+        marker = "figures.json"
     if not (folder / marker).exists():
         raise StageMissing(f"{folder}: no {marker}; run `flatfoot run {p.folder} --until {stage}` or the book's "
                            f"chapter {CHAPTERS[stage]}")
@@ -187,6 +190,7 @@ def run(patient: Patient | str | Path, settings: Settings, root: str | Path, unt
         t0 = time.perf_counter()
         out["standing"] = run_standing(p, s, c, mesh, settings)
         f = out["standing"]
+        atomic.write_text(stage_dir(p, "standing", root) / "figures.json", json.dumps(f, indent=1, default=float))
         done("standing", t0, f"peak {f['peak_pressure_kPa']:.1f} kPa, contact {f['contact_area_cm2']:.1f} cm², "
                              f"force balance {f['force_balance_error_pct']:.2g} %")
     return out

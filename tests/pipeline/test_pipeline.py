@@ -41,3 +41,13 @@ def test_a_bad_profile_or_stage_is_one_line_on_the_command_line(phantom_dir, tmp
     assert len(run.stderr.strip().splitlines()) == 1
     with pytest.raises(ValueError, match="unknown stage 'meshes'; the stages are surfaces, connective, mesh"):
         pipeline.stage_dir(phantom_dir, "meshes", tmp_path)
+
+
+def test_standing_reads_the_chapters_summary_or_else_the_figures_flatfoot_run_wrote(phantom_dir, tmp_path):
+    folder = pipeline.stage_dir(phantom_dir, "standing", tmp_path)
+    with pytest.raises(pipeline.StageMissing, match="05_balanced_standing: no figures.json"):
+        pipeline.load_stage(phantom_dir, "standing", tmp_path)
+    (folder / "figures.json").write_text('{"peak_pressure_kPa": 1.0}')
+    assert pipeline.load_stage(phantom_dir, "standing", tmp_path) == {"peak_pressure_kPa": 1.0}
+    (folder / "summary.json").write_text('{"peak_pressure_kPa": 2.0}')  # the chapter's own, when it ran
+    assert pipeline.load_stage(phantom_dir, "standing", tmp_path) == {"peak_pressure_kPa": 2.0}
