@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from flatfoot.io import datasets, paths
+from flatfoot.io import atomic, datasets, paths
 
 NAME = "bodyparts3d_right_foot"
 
@@ -99,3 +99,13 @@ def test_lookup_order_data_dir_then_cache_then_download(server, default_dataset,
     monkeypatch.setenv(paths.DATA_DIR_ENV, str(bad))
     with pytest.raises(datasets.DatasetError, match=r"talus\.stl: checksum mismatch"):
         datasets.dataset_dir(NAME)
+
+
+def test_files_written_atomically_get_the_permissions_open_would_give_them(tmp_path):
+    """mkstemp's 0600 left 870 of 917 files of a build unreadable to others (issue 38); the renamed file now has
+    0666 less the umask, as a plain open() gives."""
+    path = atomic.write_text(tmp_path / "a" / "summary.json", "{}\n")
+    plain = tmp_path / "plain.txt"
+    plain.write_text("x")
+    assert path.stat().st_mode & 0o777 == plain.stat().st_mode & 0o777 == 0o666 & ~atomic._UMASK
+    assert not list((tmp_path / "a").glob(".*.part*"))  # no temporary sibling left
