@@ -25,16 +25,36 @@ The names a user calls most are exported here::
     mesh = ff.load_stage(patient, "mesh")        # after `flatfoot run PATIENT --until mesh`
 """
 
-from flatfoot.config import Profile, ProfileError, load_profile
-from flatfoot.connective import build as place_structures
-from flatfoot.mesh.volume import mesh_foot
-from flatfoot.patient import Patient, PatientError, load_patient
-from flatfoot.pipeline import STAGES, load_stage, run
-from flatfoot.standing import StandingParams
-from flatfoot.standing import run as stand
-from flatfoot.surfaces import prepare_surfaces
+import importlib
+
+#: The names exported here → (module, name there). They load on first use (PEP 562), so that importing one module
+#: of the package — a spawned carving worker, `python -m flatfoot.execute` for every chapter — does not import
+#: every stage: eager, these imports cost 2 s in each such process.
+_EXPORTS = {
+    "Profile": ("flatfoot.config", "Profile"), "ProfileError": ("flatfoot.config", "ProfileError"),
+    "load_profile": ("flatfoot.config", "load_profile"),
+    "place_structures": ("flatfoot.connective", "build"), "mesh_foot": ("flatfoot.mesh.volume", "mesh_foot"),
+    "Patient": ("flatfoot.patient", "Patient"), "PatientError": ("flatfoot.patient", "PatientError"),
+    "load_patient": ("flatfoot.patient", "load_patient"),
+    "STAGES": ("flatfoot.pipeline", "STAGES"), "load_stage": ("flatfoot.pipeline", "load_stage"),
+    "run": ("flatfoot.pipeline", "run"),
+    "StandingParams": ("flatfoot.standing", "StandingParams"), "stand": ("flatfoot.standing", "run"),
+    "prepare_surfaces": ("flatfoot.surfaces", "prepare_surfaces"),
+}
 
 __version__ = "0.2.0"
 
-__all__ = ["Patient", "PatientError", "Profile", "ProfileError", "StandingParams", "load_patient", "load_profile",
-           "load_stage", "mesh_foot", "place_structures", "prepare_surfaces", "run", "STAGES", "stand"]
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str):
+    if name not in _EXPORTS:
+        raise AttributeError(f"module 'flatfoot' has no attribute {name!r}")
+    module, attr = _EXPORTS[name]
+    value = getattr(importlib.import_module(module), attr)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_EXPORTS))

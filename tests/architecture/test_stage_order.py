@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import ast
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -94,3 +96,12 @@ LAZY_ALLOWED = {"pypardiso", "sksparse.cholmod", "skfem", "skfem.helpers", "pape
 def test_no_function_level_imports_but_optional_ones(path):
     hidden = [f"{name} (line {line})" for name, line, inner in _imports(path) if inner and name not in LAZY_ALLOWED]
     assert hidden == [], f"{path.relative_to(PACKAGE)}: imports inside functions: {hidden}"
+
+
+def test_the_public_names_resolve_and_importing_one_module_does_not_import_every_stage():
+    """`flatfoot.load_profile` and the other exports load on first use; a process that imports one module (a
+    spawned worker, the papermill wrapper) does not pay for every stage."""
+    assert all(getattr(flatfoot, name) is not None for name in flatfoot.__all__)
+    code = "import sys, flatfoot.io.atomic; print(sorted(m for m in sys.modules if m.startswith('flatfoot')))"
+    loaded = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert loaded.strip() == "['flatfoot', 'flatfoot.io', 'flatfoot.io.atomic']"
