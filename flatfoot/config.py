@@ -54,11 +54,6 @@ class BookParams:
     sweep_workers: int = 2  #: 07: variants built at once (separate processes)
 
 
-#: Profile section → settings dataclass.
-SECTIONS: dict[str, type] = {"surface": SurfaceParams, "connective": ConnectiveParams, "mesh": MeshParams,
-                             "node_sets": NodeSetParams, "standing": StandingParams, "book": BookParams}
-
-
 @dataclass(frozen=True)
 class Profile:
     """Every stage's settings of one profile."""
@@ -74,9 +69,9 @@ class Profile:
         """The settings a surgical variant is built with (chapters 1–5 of this profile)."""
         return Settings(self.surface, self.connective, self.mesh, self.node_sets, self.standing)
 
-    def as_dict(self) -> dict:
-        """The profile as nested plain data (the YAML layout)."""
-        return {"profile": self.name, **{s: dataclasses.asdict(getattr(self, s)) for s in SECTIONS}}
+
+#: Profile section → its settings dataclass (the fields of :class:`Profile` but its name).
+SECTIONS: dict[str, type] = {f.name: f.default_factory for f in dataclasses.fields(Profile) if f.name != "name"}
 
 
 def profile_path(name_or_path: str | Path) -> Path:
@@ -155,10 +150,5 @@ def load_profile(name_or_path: str | Path = "paper", overrides: dict | None = No
     if unknown:
         raise ProfileError(f"{path}: unknown section {unknown[0]!r}; the sections are profile, "
                            f"{', '.join(SECTIONS)}")
-    sections = {}
-    for section, cls in SECTIONS.items():
-        values = data.get(section) or {}
-        if not isinstance(values, dict):
-            raise ProfileError(f"{path}: {section}: expected a mapping of {cls.__name__}'s fields, got {values!r}")
-        sections[section] = _build(cls, values, f"{path}: {section}")
+    sections = {s: _coerce(data.get(s) or {}, cls(), f"{path}: {s}") for s, cls in SECTIONS.items()}
     return Profile(name=str(name), **sections)
