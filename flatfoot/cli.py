@@ -75,18 +75,19 @@ def _fetch(args) -> int:
     return 0
 
 
-def _check_executed(args) -> int:
-    problems = [p for f in args.notebooks for p in executed_problems(Path(f))]
+def _report(problems: list[str]) -> int:
+    """Print each problem on stderr; exit status 1 if there is any."""
     for p in problems:
         print(p, file=sys.stderr)
     return 1 if problems else 0
 
 
+def _check_executed(args) -> int:
+    return _report([p for f in args.notebooks for p in executed_problems(Path(f))])
+
+
 def _check_stripped(args) -> int:
-    problems = [line for p in args.notebooks for line in stripped_problems(Path(p))]
-    for line in problems:
-        print(line, file=sys.stderr)
-    return 1 if problems else 0
+    return _report([p for f in args.notebooks for p in stripped_problems(Path(f))])
 
 
 def _book_copy(args) -> int:
@@ -96,11 +97,9 @@ def _book_copy(args) -> int:
 
 def _check_html(args) -> int:
     problems = html_problems(Path(args.root)) + machine_path_problems(Path(args.root))
-    for p in problems:
-        print(p, file=sys.stderr)
     pages = len(list(Path(args.root).rglob("*.html")))
     print(f"{args.root}: {pages} pages, {len(problems)} problems")
-    return 1 if problems else 0
+    return _report(problems)
 
 
 def _bench(args) -> int:

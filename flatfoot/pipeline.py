@@ -6,8 +6,9 @@ figures::
 
     surfaces (chapter 1) → connective (chapter 2) → mesh (chapter 3) → standing (chapter 5)
 
-``load_stage(patient, "mesh")`` reads a stage that was run; ``run_stage`` runs one from the files of the stage before
-it; ``run`` runs them in order (``flatfoot run PATIENT --profile ci --until mesh`` on the command line).
+``load_stage(patient, "mesh")`` reads a stage that was run; ``run_surfaces``, ``run_connective``, ``run_mesh`` and
+``run_standing`` run one from the outputs of the stage before it; ``run`` runs them in order (``flatfoot run PATIENT
+--profile ci --until mesh`` on the command line).
 """
 
 from __future__ import annotations
@@ -90,6 +91,11 @@ def stage_dir(patient: Patient | str | Path, stage: str, root: str | Path) -> Pa
     return paths.run_dir(_patient(patient).id, CHAPTERS[stage], Path(root))
 
 
+def _read_surfaces(folder: Path) -> Surfaces:
+    bones, skin, cut_point, cut_normal = surfaces.load_prepared(folder)
+    return Surfaces(bones, skin, cut_point, cut_normal, frame.plantar_frame(bones))
+
+
 def load_stage(patient: Patient | str | Path, stage: str, root: str | Path | None = None):
     """The outputs of ``stage`` read back from disk: :class:`Surfaces`, :class:`Connective`, the
     :class:`~flatfoot.mesh.containers.VolumeMesh`, or standing's figures (a dict: chapter 5's ``summary.json``, or
@@ -106,8 +112,7 @@ def load_stage(patient: Patient | str | Path, stage: str, root: str | Path | Non
         raise StageMissing(f"{folder}: no {marker}; run `flatfoot run {p.folder} --until {stage}` or the book's "
                            f"chapter {CHAPTERS[stage]}")
     if stage == "surfaces":
-        bones, skin, cut_point, cut_normal = surfaces.load_prepared(folder)
-        return Surfaces(bones, skin, cut_point, cut_normal, frame.plantar_frame(bones))
+        return _read_surfaces(folder)
     if stage == "connective":
         return Connective(*connective.load_saved(folder))
     if stage == "mesh":
@@ -122,8 +127,7 @@ def run_surfaces(patient: Patient, settings: Settings, folder: Path, edit=None, 
     # read back, as the book's chapter 2 reads chapter 1's files: placed from memory (bones in the segments' order,
     # the shank-cut plane unrounded; the files round it to 1e-9 mm) 4-5 structures of MCO 4, MCO 12 and LCL 10
     # came out otherwise
-    bones, skin, cut_point, cut_normal = surfaces.load_prepared(folder)
-    return Surfaces(bones, skin, cut_point, cut_normal, frame.plantar_frame(bones))
+    return _read_surfaces(folder)
 
 
 def attachment_overrides(patient: Patient) -> pd.DataFrame | None:
