@@ -26,6 +26,7 @@ from flatfoot.fe import assembly, constraints, contact, integrate
 from flatfoot.fe.materials import Material
 from flatfoot.geometry.tets import tet_volumes
 from flatfoot.interfaces import tetgen
+from flatfoot.mesh import node_sets
 from flatfoot.mesh.heal import face_neighbours
 
 
@@ -85,11 +86,11 @@ def _ball(centre: np.ndarray, radius: float, h: float) -> tuple[np.ndarray, np.n
 
 
 def mesh(case: HertzCase, h_pole_m: float, growth: float = 1.06, zones: tuple[tuple[float, float], ...] = (),
-         quality: float = 1.5, gap: float = 0.15) -> tuple[np.ndarray, np.ndarray]:
+         quality: float = 1.5, gap: float = 0.15) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The graded hemisphere filled by TetGen, with ``zones``: nested balls (radius, largest edge, both in units
     of Hertz's a) on the axis above the pole, the k-th (outermost first) ``gap``·(k + 1)·a above it, inside which
-    tets are at most of that edge, so that the stress under the contact is resolved. Returns nodes ``(n, 3)`` (m)
-    and tets ``(m, 4)``."""
+    tets are at most of that edge, so that the stress under the contact is resolved. Returns nodes ``(n, 3)`` (m),
+    tets ``(m, 4)`` and the outer faces ``(k, 3)``."""
     a = case.a_m
     V, F = graded_hemisphere(case.radius_m, h_pole_m, growth)
     points, faces, seeds, vmax = [V], [F], [np.array([0.0, 0.0, 0.97 * case.radius_m])], [-1.0]
@@ -121,7 +122,9 @@ def mesh(case: HertzCase, h_pole_m: float, growth: float = 1.06, zones: tuple[tu
     nodes[curved] = centre + d * (case.radius_m / np.linalg.norm(d, axis=1))[:, None]
     flip = tet_volumes(nodes, tets) < 0
     tets[flip] = tets[flip][:, [0, 2, 1, 3]]
-    return nodes, tets
+    faces = bnd[:, 1:].copy()
+    faces[flip[bnd[:, 0]]] = faces[flip[bnd[:, 0]]][:, ::-1]  # a flipped tet's outer face turns with it
+    return nodes, tets, faces
 
 
 def solve(case: HertzCase = HertzCase(), h_pole_m: float = 2.5e-4, growth: float = 1.06,
@@ -132,17 +135,13 @@ def solve(case: HertzCase = HertzCase(), h_pole_m: float = 2.5e-4, growth: float
     between two nodes, hardly move. The peak p0 is the amplitude of the semi-ellipse p0 √(1 − r²/a²) fitted to the
     nodal pressures (area-weighted least squares), with the rms of the nodal pressures about it; the largest
     nodal pressure is reported beside it, since single nodes scatter on an unstructured sole (as on the foot's)."""
-    nodes, tets = mesh(case, h_pole_m, growth, zones, quality)
+    nodes, tets, outer = mesh(case, h_pole_m, growth, zones, quality)
     mat = {"solid": Material("solid", 1000.0, case.E_Pa, 0.0, case.nu)}
     P = assembly.assemble_partial(nodes, tets, np.zeros(len(tets), dtype=int), ["solid"])
     K = P.K_ela(mat)
     top = np.flatnonzero(np.isclose(nodes[:, 2], case.radius_m, atol=1e-9 * case.radius_m))
-    *_, bnd = face_neighbours(tets)
-    X = nodes[bnd[:, 1:]]
-    cross = np.cross(X[:, 1] - X[:, 0], X[:, 2] - X[:, 0])
-    down = (cross[:, 2] < 0) & (X[:, :, 2].max(axis=1) < 0.5 * case.radius_m)  # outer faces facing the ground
-    area = np.zeros(len(nodes))
-    np.add.at(area, bnd[down, 1:].ravel(), np.repeat(-0.5 * cross[down, 2] / 3.0, 3))  # projected, a third each
+    # the contact candidates as on the sole: outer faces facing the ground, within half the radius of the pole
+    _, area = node_sets.ground_facing(nodes, outer, np.array([0.0, 0.0, 1.0]), 0.0, 0.5 * case.radius_m)
     cand = np.flatnonzero(area > 0)
     pc = contact.area_penalty(cand, area[cand], case.k_pressure_Pa_per_m)
     zero = sp.csr_matrix(K.shape)

@@ -20,6 +20,23 @@ class NodeSetParams:
     on_cut_mm: float = 1e-6  #: distance from the shank cut plane within which a node is on a cap
 
 
+def ground_facing(nodes: np.ndarray, faces: np.ndarray, up: np.ndarray, min_cos: float, max_height: float
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """The outer faces ``faces`` ``(k, 3)`` (of ``nodes`` ``(n, 3)``) that face the ground (−n·up ≥ ``min_cos``) and
+    lie within ``max_height`` above the lowest of their nodes along ``up`` (unit): their mask ``(k,)``, and each
+    node's tributary area ``(n,)``: a third of each such face's area projected onto the ground plane (in the
+    square of the nodes' unit) — the contact candidates of the sole, or of any body on the ground."""
+    X = nodes[faces]
+    cross = np.cross(X[:, 1] - X[:, 0], X[:, 2] - X[:, 0])
+    area = 0.5 * np.linalg.norm(cross, axis=1)
+    facing = -(cross @ up) / np.maximum(2 * area, 1e-300)
+    low = (nodes[np.unique(faces)] @ up).min()
+    selected = (facing >= min_cos) & ((X @ up).max(axis=1) - low <= max_height)
+    tributary = np.zeros(len(nodes))
+    np.add.at(tributary, faces[selected].ravel(), np.repeat(area[selected] * facing[selected] / 3.0, 3))
+    return selected, tributary
+
+
 def node_sets(mesh: VolumeMesh, plc: PLC, cut_point: np.ndarray, cut_normal: np.ndarray, up: np.ndarray,
               tendon_vertices: dict[str, np.ndarray], params: NodeSetParams | None = None, scale: float = 1.0,
               neighbours=None) -> None:
@@ -44,16 +61,8 @@ def node_sets(mesh: VolumeMesh, plc: PLC, cut_point: np.ndarray, cut_normal: np.
     nodes = np.unique(mesh.tets[np.isin(mesh.region, shank)])
     sets["fixed"] = nodes[np.abs((mesh.nodes_mm[nodes] - cut_point) @ cut_normal) < p.on_cut_mm]
     *_, bnd = neighbours or face_neighbours(mesh.tets)
-    X = mesh.nodes_mm[bnd[:, 1:]]
-    cross = np.cross(X[:, 1] - X[:, 0], X[:, 2] - X[:, 0])
-    area = 0.5 * np.linalg.norm(cross, axis=1)
-    facing = -(cross @ up) / np.maximum(2 * area, 1e-300)
-    skin_nodes = np.unique(bnd[:, 1:])
-    low = (mesh.nodes_mm[skin_nodes] @ up).min()
-    high = (X @ up).max(axis=1) - low <= p.plantar_max_height_mm * scale
-    plantar = (facing >= p.plantar_min_cos) & high
-    tributary = np.zeros(len(mesh.nodes_mm))
-    np.add.at(tributary, bnd[plantar, 1:].ravel(), np.repeat(area[plantar] * facing[plantar] / 3.0, 3))
+    plantar, tributary = ground_facing(mesh.nodes_mm, bnd[:, 1:], up, p.plantar_min_cos,
+                                       p.plantar_max_height_mm * scale)
     sets["plantar"] = np.unique(bnd[plantar, 1:])
     mesh.plantar_area_mm2 = tributary[sets["plantar"]]
     for name, ids in tendon_vertices.items():
