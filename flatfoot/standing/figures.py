@@ -40,6 +40,15 @@ def history(h: History, body_weight_N: float, path: str | Path) -> Path:
     return atomic.write_figure(fig, path, bbox_inches="tight")
 
 
+def _bands(empty_white: bool = True):
+    """The platforms' banded colour scale of :data:`BANDS_KPA`: (colour map, norm). ``empty_white``: values below
+    the first band (no load) are white; otherwise they take the first band's colour."""
+    cmap = plt.get_cmap("jet", len(BANDS_KPA) - 1)
+    if empty_white:
+        return cmap.with_extremes(under="white"), BoundaryNorm(BANDS_KPA, cmap.N, clip=False)
+    return cmap, BoundaryNorm(BANDS_KPA, cmap.N, clip=True)
+
+
 def _banded(ax, fig, mappable, label="pressure (kPa)"):
     cb = fig.colorbar(mappable, ax=ax, shrink=0.75, ticks=BANDS_KPA)
     cb.set_label(label)
@@ -49,8 +58,7 @@ def fig4a(s: np.ndarray, v_mm: np.ndarray, p_kPa: np.ndarray, length_mm: float, 
           title: str | None = None) -> Path:
     """The plantar nodes seen from above (heel at the bottom, medial on the left for a right foot): the outline in
     grey, the nodes in contact coloured by pressure on the banded scale."""
-    cmap = plt.get_cmap("jet", len(BANDS_KPA) - 1)
-    norm = BoundaryNorm(BANDS_KPA, cmap.N, clip=True)
+    cmap, norm = _bands(empty_white=False)
     fig, ax = plt.subplots(figsize=(4.2, 6.5), dpi=130)
     ax.scatter(-v_mm, s * length_mm, s=5, color="0.85")
     on = p_kPa > 0
@@ -71,8 +79,7 @@ def pressure_map(s: np.ndarray, v_mm: np.ndarray, p_kPa: np.ndarray, length_mm: 
     sole's triangles (``triangles``: rows of indices into the plantar nodes) on the banded scale, white below the
     first band; (b) the same nodes as dots, those in contact coloured. Seen from above, heel at the bottom, medial
     on the left for a right foot."""
-    cmap = plt.get_cmap("jet", len(BANDS_KPA) - 1).with_extremes(under="white")
-    norm = BoundaryNorm(BANDS_KPA, cmap.N, clip=False)
+    cmap, norm = _bands()
     x, y = -np.asarray(v_mm, float), np.asarray(s, float) * length_mm
     fig, (a, b) = plt.subplots(1, 2, figsize=(7.6, 6.5), dpi=130, sharex=True, sharey=True)
     tri = Triangulation(x, y, np.asarray(triangles))
@@ -96,8 +103,7 @@ def pressure_map(s: np.ndarray, v_mm: np.ndarray, p_kPa: np.ndarray, length_mm: 
 
 
 def _platform_panel(ax, grid: SensorGrid, heading: str):
-    cmap = plt.get_cmap("jet", len(BANDS_KPA) - 1).with_extremes(under="white")
-    norm = BoundaryNorm(BANDS_KPA, cmap.N, clip=False)
+    cmap, norm = _bands()
     P = np.where(grid.force_N > 0, grid.pressure_kPa, -1.0)
     im = ax.pcolormesh(-grid.v_edges_mm, grid.u_edges_mm, P, cmap=cmap, norm=norm)
     ax.set_aspect("equal")
