@@ -57,6 +57,12 @@ class BookParams:
     #: 05, 06: the profile shown beside this one (its surfaces and connective tissue shared when their settings are
     #: this profile's); "": none
     converged_profile: str = "converged"
+    #: 05, 06: the large-deformation hyperelastic profile shown beside this one (its mesh the converged profile's
+    #: when their chapter 1–3 settings agree); "": none
+    physiological_profile: str = "physiological"
+    #: 06: the hyperelastic laws (``data/hyperelastic_laws.csv``) the physiological profile is also solved with, on its
+    #: finest mesh, as rows of its sensitivity (empty: none)
+    physiological_laws: tuple[str, ...] = ("chokhandre2012_ogden", "paper_neo_hooke")
     #: 06, for a profile with a refined sole: its mesh-convergence levels, (plantar edge mm, largest tet mm³) each,
     #: the sole and the volume refined together (empty: no such study)
     sole_convergence_levels: tuple[tuple[float, float], ...] = ()

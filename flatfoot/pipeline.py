@@ -162,10 +162,11 @@ def run_mesh(s: Surfaces, c: Connective, settings: Settings, folder: Path, parav
 
 
 def run_standing(patient: Patient, s: Surfaces, c: Connective, mesh: containers.VolumeMesh, settings: Settings,
-                 sensor_pitch_mm: float = 5.0) -> dict:
-    """Chapter 5's run (no figures): its key figures (:func:`flatfoot.standing.run`)."""
+                 sensor_pitch_mm: float = 5.0, log=None) -> dict:
+    """Chapter 5's run (no figures): its key figures (:func:`flatfoot.standing.run`; ``log``: a hyperelastic
+    profile's Newton progress, one line per iteration)."""
     return standing.run(mesh, c.tendons, patient.subject.body_weight_N, s.axes.long, s.axes.up, settings.standing,
-                        sensor_pitch_mm=sensor_pitch_mm)
+                        sensor_pitch_mm=sensor_pitch_mm, log=log)
 
 
 def mesh_beside(patient: Patient | str | Path, settings: Settings, root: str | Path, this: Settings, s: Surfaces,
@@ -212,7 +213,8 @@ def run(patient: Patient | str | Path, settings: Settings, root: str | Path, unt
         done("mesh", t0, f"{len(mesh.nodes_mm):,} nodes, {len(mesh.tets):,} tets")
     if last >= 3:
         t0 = time.perf_counter()
-        out["standing"] = run_standing(p, s, c, mesh, settings)
+        out["standing"] = run_standing(p, s, c, mesh, settings,
+                                       log=(lambda line: progress(f"  standing: {line}")) if progress else None)
         f = out["standing"]
         atomic.write_text(stage_dir(p, "standing", root) / "figures.json", json.dumps(f, indent=1, default=float))
         done("standing", t0, f"peak {f['peak_pressure_kPa']:.1f} kPa, contact {f['contact_area_cm2']:.1f} cm², "

@@ -7,5 +7,6 @@ mesh:
   plantar_edge_mm: 9.0
 book:
   converged_profile: ""
+  physiological_profile: ""
   sole_convergence_levels: [[12.0, 0.0], [9.0, 0.0]]
   penalty_levels_Pa_per_m: [1.0e+10, 1.0e+11]

@@ -11,6 +11,7 @@ standing:
   ground_rotates: true                   # and rotate until the contact force's centre is under it
   soft_tissue_element: nodal_pressure_tet4   # the average-nodal-pressure tet: no volumetric locking at ν = 0.49
 book:
-  converged_profile: ""                  # this is the converged one
+  converged_profile: ""                   # this is the converged one
+  physiological_profile: ""              # and shows no other beside it
   sole_convergence_levels: [[6.0, 0.0], [3.0, 0.0], [2.25, 0.0]]   # 06: the sole and the volume refined
   penalty_levels_Pa_per_m: [1.0e+9, 1.0e+10, 1.0e+11, 1.0e+12]     # 06: toward the rigid limit

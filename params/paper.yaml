@@ -34,6 +34,10 @@ standing:                                # chapter 5 (flatfoot.standing.Standing
   ground_start: bone_landmarks           # the ground's normal: chapter 1's plantar frame
   ground_rotates: false                  # it only translates (holds any moment)
   soft_tissue_element: tet4              # linear tetrahedra everywhere
+  soft_tissue_law: ""                    # the linear Table I soft tissue, small strain (else a law of
+                                         # data/hyperelastic_laws.csv: large deformation, static)
+  load_steps: 1                          # the hyperelastic static solve's load increments to the full push
+  newton_tol: 1.0e-8                     # and its Newton tolerance (residual over the load's scale)
   omega: 1000.0                          # CSM ω (s⁻¹)
   body_weight_share: 1.0                 # the paper puts the whole body weight on one foot
 book:                                    # the chapters' own studies (flatfoot.config.BookParams)
@@ -48,3 +52,5 @@ book:                                    # the chapters' own studies (flatfoot.c
   surgery_variants: [none, sham, mco_4, mco_8, mco_12, lcl_6, lcl_8, lcl_10]
   sweep_workers: 2                       # 07: variants built at once
   converged_profile: converged           # 05, 06: shown beside this profile
+  physiological_profile: physiological   # 05, 06: and the hyperelastic one
+  physiological_laws: [chokhandre2012_ogden, paper_neo_hooke]   # 06: its soft tissue with the other laws

@@ -216,7 +216,9 @@ def _project_contact(lin: Projection, Zt: np.ndarray | None, W: np.ndarray, P: s
     return Zt_new, 0.5 * (W_new + W_new.T)
 
 
-def _normal_selection(model: Model, free: np.ndarray) -> sp.csr_matrix:
+def normal_selection(model: Model, free: np.ndarray) -> sp.csr_matrix:
+    """P (n_cand × len(free)): each candidate's displacement along the ground normal from the free DOFs (any object
+    with ``n_dof``, ``contact`` and ``ground`` serves as ``model``)."""
     pos = np.full(model.n_dof, -1, dtype=np.int64)
     pos[free] = np.arange(len(free))
     nodes, normal = model.contact.nodes, model.ground.normal
@@ -288,7 +290,7 @@ def make_stepper(model: Model, h: float, backend: str | None = None, max_Z_bytes
     lin = _projection(factor, model.linear, free, c) if model.linear is not None else None
     lazy = None
     if model.contact is not None:
-        P = _normal_selection(model, free)
+        P = normal_selection(model, free)
         if lin is None and (P.shape[0] > max_dense_candidates or (n_steps is not None and P.shape[0] > 10 * n_steps)):
             lazy = FlexibilityColumns(factor, P)
         else:
@@ -530,7 +532,7 @@ def static_equilibrium(model: Model, backend: str | None = None, factor: solvers
     if model.contact is None:
         u[free] = u0
     else:
-        P = _normal_selection(model, free)
+        P = normal_selection(model, free)
         PT = P.T.tocsc()
 
         def projected(z):  # under general constraints, Projection.project (as _project_contact does for Z)

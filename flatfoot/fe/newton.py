@@ -28,7 +28,8 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from flatfoot.fe import solvers
-from flatfoot.fe.contact import Ground, PenaltyContact
+from flatfoot.fe.contact import Ground, PenaltyContact, solve_static
+from flatfoot.fe.integrate import FlexibilityColumns, normal_selection
 from flatfoot.fe.large_strain import Body, InvertedElement
 
 
@@ -62,6 +63,11 @@ class StaticProblem:
             self.n_g = self.ground.n_dof if self.ground_q is None else 0
         else:
             self.n_g = 0
+        self.P = None  #: the candidates' normal displacement from the free DOFs, formed when first needed
+
+    @property
+    def n_dof(self) -> int:
+        return self.body.n_dof
 
     def push(self) -> np.ndarray:
         out = np.zeros(self.ground.n_dof)
@@ -157,6 +163,38 @@ def _newton_step(pb, K, g_full, delta, unknown, given, change, linear):
     return -linear.solve(H[unknown][:, unknown], g), g
 
 
+def _contact_step(pb: StaticProblem, K: sp.csr_matrix, u: np.ndarray, r_u: np.ndarray, F: np.ndarray, q: np.ndarray,
+                  lam: float, linear: "_LinearSolver") -> np.ndarray:
+    """The Newton step of a force-driven ground with its contact solved exactly for the linearised body.
+
+    Linearised at the current state, the body is K_T Δu = −(f_int − λ f_ext) + N F' with the new contact forces
+    F' = k ⟨Bᵀq' − x_n − Nᵀ Δu⟩ and the ground's balance B F' = λ push: the linear static contact problem of
+    :func:`flatfoot.fe.contact.solve_static`, on the flexibility G = Nᵀ K_T⁻¹ N of the candidates that are or were
+    in contact (:class:`flatfoot.fe.integrate.FlexibilityColumns`). A step whose model had only the touching nodes
+    in contact lets the ground overshoot into the rest of the sole, and the line search then creeps; this step
+    knows which candidates it brings into contact. Returns the step on [u_free, q], or None where the body alone is
+    not stable (a loaded, pre-stressed foot needs the ground's support: K_T without the contact springs is then
+    indefinite), and the caller takes the step of the touching set instead, as from then on."""
+    free = pb.free
+    if not linear.body_alone_stable:
+        return None
+    try:
+        factor = solvers.factorize(K[free][:, free], linear.backend)
+    except Exception:  # noqa: BLE001 - pardiso's zero-pivot error has no importable base class of its own
+        linear.body_alone_stable = False
+        return None
+    linear.factorisations += 1
+    r_body = r_u.copy()
+    np.add.at(r_body.reshape(-1, 3), pb.contact.nodes, F[:, None] * pb.ground.normal)  # without the contact forces
+    du0 = factor.solve(-r_body[free])
+    if pb.P is None:
+        pb.P = normal_selection(pb, free)
+    x_n = pb.X_n + u.reshape(-1, 3)[pb.contact.nodes] @ pb.ground.normal + pb.P @ du0
+    f, q_new, _ = solve_static(FlexibilityColumns(factor, pb.P), x_n, pb.contact.k_N_per_m, pb.B, lam * pb.push())
+    du = du0 + factor.solve(pb.P.T @ f)
+    return np.r_[du, q_new - q]
+
+
 def _split(pb: StaticProblem) -> tuple[np.ndarray, np.ndarray]:
     """Indices into [u, q] of the unknowns and of the prescribed values."""
     n = pb.body.n_dof
@@ -238,7 +276,7 @@ def _increment(pb, u, q, q_start, lam, tol, max_iter, max_halvings, rows, step_n
     unknown, given = _split(pb)
     rel = np.inf
     try:
-        r_u, r_q, K, delta, _ = _residual(pb, u, q, lam, True)
+        r_u, r_q, K, delta, F = _residual(pb, u, q, lam, True)
     except InvertedElement:
         return False, u, q, 0, rel
     change = np.zeros(len(given))  # the prescribed values' change over this increment
@@ -249,21 +287,23 @@ def _increment(pb, u, q, q_start, lam, tol, max_iter, max_halvings, rows, step_n
     for it in range(1, max_iter + 1):
         if pb.n_g and not (delta >= 0).any():  # a force-driven ground not yet touching: move it to the nearest
             q[0] += -delta.max()
-            r_u, r_q, K, delta, _ = _residual(pb, u, q, lam, True)
+            r_u, r_q, K, delta, F = _residual(pb, u, q, lam, True)
         g = np.r_[r_u, r_q][unknown] if pb.n_g else r_u[unknown]
         rel = _relative(pb, r_u, r_q, lam)
         if rel <= tol and not change.any():
             return True, u, q, it - 1, rel
-        d, g_model = _newton_step(pb, K, np.r_[r_u, r_q] if pb.n_g else np.r_[r_u, np.zeros(len(given) - nf)],
-                                  delta, unknown, given, change, linear)
-        if change.any():
-            g = g_model  # the prescribed change's work enters the slope
+        d = _contact_step(pb, K, u, r_u, F, q, lam, linear) if pb.n_g and not change.any() else None
+        if d is None:
+            d, g_model = _newton_step(pb, K, np.r_[r_u, r_q] if pb.n_g else np.r_[r_u, np.zeros(len(given) - nf)],
+                                      delta, unknown, given, change, linear)
+            if change.any():
+                g = g_model  # the prescribed change's work enters the slope
         s, (u1, q1) = _line_search(pb, u, q, lam, unknown, given, d, g, change, rel, max_step_m, max_halvings)
         if s == 0.0:
             return False, u, q, it, rel
         u, q = u1, q1
         change[:] = 0.0
-        r_u, r_q, K, delta, _ = _residual(pb, u, q, lam, True)
+        r_u, r_q, K, delta, F = _residual(pb, u, q, lam, True)
         row = {"load_step": step_no, "load_factor": lam, "iteration": it, "residual_rel": _relative(pb, r_u, r_q, lam),
                "line_search_step": s, "active_contacts": int((delta > 0).sum()) if delta is not None else 0}
         rows.append(row)
@@ -285,6 +325,19 @@ class _LinearSolver:
         self.backend, self.max_cg, self.rtol = backend, max_cg, rtol
         self.factor = None
         self.factorisations = 0
+        self.body_alone_stable = True  #: K_T without contact factorises (:func:`_contact_step`)
+
+    def factor_of(self, A: sp.csr_matrix) -> solvers.Factor:
+        """A fresh factorisation of A (with the diagonal shift below if A is indefinite), kept as the preconditioner."""
+        diagonal = sp.diags(A.diagonal())
+        for shift in (0.0, 1e-3, 1e-2, 1e-1, 1.0):
+            self.factorisations += 1
+            try:
+                self.factor = solvers.factorize(A + shift * diagonal if shift else A, self.backend)
+                return self.factor
+            except Exception:  # noqa: BLE001 - pardiso's zero-pivot error has no importable base class of its own
+                continue
+        raise NotConverged("the tangent stays indefinite with its diagonal doubled: the state is unstable")
 
     def solve(self, A: sp.csr_matrix, g: np.ndarray) -> np.ndarray:
         if self.factor is not None and self.factor.n == A.shape[0]:
@@ -292,16 +345,7 @@ class _LinearSolver:
             x, info = spla.cg(A, g, rtol=self.rtol, maxiter=self.max_cg, M=M)
             if info == 0 and np.linalg.norm(A @ x - g) <= 1e-8 * np.linalg.norm(g):
                 return x
-        diagonal = sp.diags(A.diagonal())
-        for shift in (0.0, 1e-3, 1e-2, 1e-1, 1.0):
-            self.factorisations += 1
-            try:
-                factor = solvers.factorize(A + shift * diagonal if shift else A, self.backend)
-            except Exception:  # noqa: BLE001 - pardiso's zero-pivot error has no importable base class of its own
-                continue
-            self.factor = factor if not shift else None  # a shifted factor preconditions nothing
-            return factor.solve(g)
-        raise NotConverged("the tangent stays indefinite with its diagonal doubled: the state is unstable")
+        return self.factor_of(A).solve(g)
 
 
 def _line_search(pb, u, q, lam, unknown, given, d, g, change, rel, max_step_m, max_halvings):

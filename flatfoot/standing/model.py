@@ -37,6 +37,13 @@ class StandingParams:
     #: the soft tissue's element: "tet4" (the paper's linear tet) or "nodal_pressure_tet4" (locking-free,
     #: :mod:`flatfoot.fe.nodal_pressure`)
     soft_tissue_element: str = "tet4"
+    #: the soft tissue's law: "" the paper's linear Table I material (small strain, eqs. 1–2), or a law of
+    #: ``data/hyperelastic_laws.csv`` (large deformation, static: :mod:`flatfoot.standing.physiological`)
+    soft_tissue_law: str = ""
+    #: the hyperelastic static solve's load increments from its displacement-controlled start (most of the body
+    #: weight) to the full push (halved where one does not converge)
+    load_steps: int = 1
+    newton_tol: float = 1e-8  #: its Newton tolerance: ‖residual‖ over the load's scale
     p_coef: float = 0.1  #: eq. 4's coefficient (SI, see contact.py)
     area_penalty_Pa_per_m: float = 0.0  #: k_p of the area form; 0: the paper's k spread over the mean area
     omega: float = 1000.0  #: CSM ω (s⁻¹)
@@ -82,6 +89,10 @@ def build(mesh: VolumeMesh, tendons: dict[str, dict], body_weight_N: float, up: 
     K_ela assembled in one pass (:func:`assembly.stiffness`) unless ``partial`` is given."""
     p = params or StandingParams()
     _check_choices(p)
+    if p.soft_tissue_law and not static:
+        raise ValueError(f"standing.soft_tissue_law = {p.soft_tissue_law!r}: the hyperelastic soft tissue has a static "
+                         "equilibrium only (flatfoot.standing.physiological), no 0.1 s dynamics yet; build it with "
+                         "static=True, or run the profile through flatfoot.standing.run")
     mats = {n: m.scaled(stiffness=p.soft_tissue_stiffness_scale if n == "soft_tissue" else 1.0,
                         viscosity=p.damping_scale) for n, m in load_materials().items()}
     missing = sorted(set(mesh.materials) - set(mats))
@@ -279,11 +290,17 @@ def key_figures(c: dict, res: dict) -> dict:
 def run(mesh: VolumeMesh, tendons: dict[str, dict], body_weight_N: float, axes_long: np.ndarray, up: np.ndarray,
         params: StandingParams | None = None, partial: assembly.PartialMatrices | None = None,
         static: bool = False, sensor_pitch_mm: float = 5.0,
-        steppers: integrate.StepperCache | None = None) -> dict:
+        steppers: integrate.StepperCache | None = None, log=None) -> dict:
     """One standing run (``static``: the static equilibrium instead) reduced to its :func:`key_figures`, with
     ``run_time_s`` and, for a dynamic run, ``kinetic_decays``: one row of a convergence or sensitivity study.
-    ``steppers``: a cache shared by the study's runs, so runs with the same step matrix factorise it once."""
+    ``steppers``: a cache shared by the study's runs, so runs with the same step matrix factorise it once. With a
+    ``soft_tissue_law`` the run is :func:`flatfoot.standing.physiological.run` (static, whatever ``static`` says), and
+    ``log`` receives its Newton progress, one line per iteration."""
     p = params or StandingParams()
+    if p.soft_tissue_law:  # hyperelastic soft tissue: its static equilibrium (there are no dynamics of it yet)
+        from flatfoot.standing import physiological  # noqa: PLC0415 - it builds on this module
+
+        return physiological.run(mesh, tendons, body_weight_N, axes_long, up, p, sensor_pitch_mm, log=log)[0]
     t0 = time.perf_counter()
     sm = build(mesh, tendons, body_weight_N, up, p, partial, static=static)
     if static:
