@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import os
 import time
+import weakref
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -52,14 +53,22 @@ def _pardiso(A: sp.csr_matrix) -> Factor:
     solver.set_iparm(24, 1)
     upper = sp.triu(A, format="csr")
     upper.sort_indices()
-    solver.factorize(upper)  # phases 11 + 22 (analysis, numerical factorisation)
+    try:
+        solver.factorize(upper)  # phases 11 + 22 (analysis, numerical factorisation)
+    except Exception:
+        solver.free_memory(True)  # a failed factorisation (e.g. an indefinite tangent) leaves MKL's memory too
+        raise
     solver.remove_stored_factorization()  # keep no copy of A; solves below call phase 33 directly
 
     def solve(b):
         solver.set_phase(33)
         return solver._call_pardiso(upper, np.asfortranarray(b))
 
-    return Factor("pardiso (MKL, SPD)", A.shape[0], solve)
+    factor = Factor("pardiso (MKL, SPD)", A.shape[0], solve)
+    # MKL keeps the factor in its own memory until told: free it with the Factor (a Newton solve factorises tens of
+    # tangents; without this each one's factor stayed, and the default foot's physiological run ran out of memory)
+    weakref.finalize(factor, solver.free_memory, True)
+    return factor
 
 
 def _cholmod(A: sp.csr_matrix) -> Factor:

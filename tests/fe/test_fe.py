@@ -305,3 +305,22 @@ def test_flexibility_columns_on_demand_give_the_dense_flexibilitys_run(rotates):
     assert np.abs(a.u - b.u).max() < 1e-9 * np.abs(a.u).max()
     assert np.abs(a.contact_f - b.contact_f).max() < 1e-9 * a.contact_f.max()
     assert 0 < lazy.columns.n_formed <= len(bottom)
+
+
+def test_a_pardiso_factor_frees_its_memory_with_it():
+    """MKL keeps a factor in its own memory until told: each factorisation of a 25³-cell box (0.3 GB) stayed until
+    the process ended, and the physiological standing's Newton loop (tens of factorisations) ran out of memory."""
+    m = box_mesh((1.0, 1.0, 1.0), (25, 25, 25))
+    K = assembly.stiffness(m.nodes, m.tets, np.ones(len(m.tets)), np.ones(len(m.tets)))
+    A = K[180:][:, 180:]
+
+    def rss_gb():
+        return int(open("/proc/self/statm").read().split()[1]) * 4096 / 1e9
+
+    solvers.factorize(A, "pardiso").solve(np.ones(A.shape[0]))
+    before = rss_gb()
+    for _ in range(6):
+        f = solvers.factorize(A, "pardiso")
+        f.solve(np.ones(A.shape[0]))
+        del f
+    assert rss_gb() - before < 0.15  # six leaked factors would be about 2 GB
