@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from flatfoot import config, pipeline, reproducibility, standing
+from flatfoot import bench_hyperelastic, config, pipeline, reproducibility, standing
 from flatfoot.fe import (
     assembly,
     constraints,
@@ -256,6 +256,9 @@ def main(profile: str = "paper", sizes: tuple[str, ...] = ("paper", "10x")) -> i
     beside = config.load_profile(profile).book.converged_profile
     if beside:
         rows += standing_rows(beside, chapters_from=profile)
+    if profile == "paper":
+        print("… the large-deformation solver: physiological standing, and beside FElupe", file=sys.stderr, flush=True)
+        rows += bench_hyperelastic.rows()
     rows += book_rows(profile)
     rows.append(("this process: peak RSS (GB)", f"{_peak_rss_gb():.2f}", ""))
     width = max(len(r[0]) for r in rows)

@@ -292,7 +292,9 @@ def _increment(pb, u, q, q_start, lam, tol, max_iter, max_halvings, rows, step_n
         rel = _relative(pb, r_u, r_q, lam)
         if rel <= tol and not change.any():
             return True, u, q, it - 1, rel
-        d = _contact_step(pb, K, u, r_u, F, q, lam, linear) if pb.n_g and not change.any() else None
+        # a translating ground's contact solved exactly in the step; a rotating one starts from a settled patch
+        # (flatfoot.standing.physiological), where the touching set's step serves and costs far less
+        d = _contact_step(pb, K, u, r_u, F, q, lam, linear) if pb.n_g == 1 and not change.any() else None
         if d is None:
             d, g_model = _newton_step(pb, K, np.r_[r_u, r_q] if pb.n_g else np.r_[r_u, np.zeros(len(given) - nf)],
                                       delta, unknown, given, change, linear)
