@@ -22,5 +22,6 @@ book:
   surgery_variants: [none, lcl_8]        # the sweep's smoke test
   sweep_workers: 1
   converged_profile: ci_converged        # 05, 06: the converged choices at this size
-  physiological_profile: ci_physiological   # 05, 06: and the hyperelastic soft tissue at this size
+  physiological_profile: ""              # 05, 06: none beside it: ci_physiological takes 8 min on the phantom
+                                         # (the suite's budget); the tests solve hyperelastic standing on a block
   physiological_laws: []                 # 06: no law study at this size (the suite runs the laws in tests/)

@@ -61,13 +61,6 @@ CONVERGED_KEYS = {
                              "converged_moment_balance_error_pct", "converged_run_time_s"},
     "06_validation": {"converged_mesh_change_pct", "converged_penalty_change_pct", "plantar_edge_mm"},
 }
-#: The keys of the physiological profile beside this one (issue 33), where the chapter ran it
-PHYSIO_KEYS = {
-    "05_balanced_standing": {"physio_peak_pressure_kPa", "physio_sensor_peak_pressure_kPa", "physio_contact_area_cm2",
-                             "physio_rearfoot_share_pct", "physio_heel_pad_compression_pct",
-                             "physio_newton_iterations", "physio_force_balance_error_pct", "physio_run_time_s"},
-    "06_validation": {"physio_mesh_change_pct"},
-}
 
 
 def summary(patient_id: str, notebook: str, profile: str = "ci") -> dict:
@@ -109,11 +102,10 @@ def test_parameter_cells_declare_where_and_which_profile_not_its_values():
 def test_notebooks_run_on_ci_profile(patient, patient_id, tmp_path):
     # the surgical sweep's smoke test (ci.yaml: no surgery and LCL 8 mm) on the phantom; the default foot's ci
     # chapter 2 places too few structures for an operation to say anything, so it runs no surgery only
-    # and the converged and physiological profiles beside the ci one (ci_converged, ci_physiological) on the
-    # phantom only: the suite's time
+    # and the converged profile beside the ci one (ci_converged) on the phantom only: the suite's time (the
+    # physiological one, 8 min on the phantom at ci size, is not run here: tests/standing/test_physiological.py)
     extra = [] if patient_id == "phantom" else [
-        "NB_ARGS=-y '{profile_overrides: {book: {surgery_variants: [none], converged_profile: \"\", "
-        "physiological_profile: \"\"}}}'"]
+        "NB_ARGS=-y '{profile_overrides: {book: {surgery_variants: [none], converged_profile: \"\"}}}'"]
     run = make("execute", "PROFILE=ci", f"PATIENT={patient}", *extra)
     assert run.returncode == 0, run.stdout[-3000:] + run.stderr[-3000:]
     assert "Passed unknown parameter" not in run.stdout + run.stderr  # papermill passes only what a cell declares
@@ -126,7 +118,6 @@ def test_notebooks_run_on_ci_profile(patient, patient_id, tmp_path):
         assert str(paths.ROOT) not in copied.read_text(), f"{nb}: the page shows this machine's folders"
         if patient_id == "phantom" and nb in CONVERGED_KEYS:
             assert CONVERGED_KEYS[nb] <= set(got), f"{nb}: missing {CONVERGED_KEYS[nb] - set(got)}"
-            assert PHYSIO_KEYS[nb] <= set(got), f"{nb}: missing {PHYSIO_KEYS[nb] - set(got)}"
     fe = summary(patient_id, "04_fe_formulation")
     assert fe["locking_benchmark_rel_error"] < 0.01 < 0.15 < fe["locking_benchmark_rel_error_linear_tet"]
     assert fe["tilted_block_pressure_spread"] < 0.02
@@ -147,10 +138,6 @@ def test_notebooks_run_on_ci_profile(patient, patient_id, tmp_path):
         assert st["converged_n_contact_nodes"] > st["n_contact_nodes"] and st["converged_sensor_force_error_pct"] < 0.5
         cv = summary(patient_id, "06_validation")
         assert cv["plantar_edge_mm"] < 9.0 and cv["converged_n_mesh_levels"] == 2
-        # issue 33: the hyperelastic standing converges and balances, and its pad compresses far more
-        assert st["physio_force_balance_error_pct"] <= 0.5 and st["physio_newton_residual_rel"] <= 1e-8
-        assert st["physio_heel_pad_compression_pct"] > 3 * st["converged_heel_pad_compression_pct"]
-        assert cv["physio_mesh_change_pct"] >= 0
     assert st["force_balance_error_pct"] <= 0.5 and st["reaction_balance_error_pct"] <= 0.5
     assert st["kinetic_decays"] is True and st["contact_force_N"] == pytest.approx(st["body_weight_N"], rel=5e-3)
     assert st["sensor_force_error_pct"] < 0.5  # issue 32: the emulated platform conserves the contact force
