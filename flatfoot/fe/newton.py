@@ -10,7 +10,9 @@ potential energy is
 ⟨·⟩ = max(0, ·)). Its gradient is the residual r = [f_int − λ f_ext − N F; B F − λ push], F_i = k_i ⟨δ_i⟩ the
 contact forces, N the normals' columns; its Hessian is diag(K_T, 0) + Cᵀ diag(k_i [δ_i ≥ 0]) C with C's row i
 = [n on node i's DOFs, −B_i on q] — symmetric, so a sparse Cholesky factorisation serves every iteration. A ground
-whose q is prescribed (an indentation test) keeps only the u part, with q = λ q_end.
+whose q is prescribed (an indentation test) keeps only the u part, with q = λ q_end. For a translating ground
+driven by a force, the step's contact set is not taken from the touching nodes but solved for the linearised body
+(:func:`_contact_step`).
 
 Each Newton step is damped by a backtracking line search on the energy (:func:`_line_search`); an element that
 would turn inside out counts as an energy rise. Load steps are cut in half when an increment does not converge in
