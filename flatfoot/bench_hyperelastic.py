@@ -19,9 +19,11 @@ from flatfoot import config, pipeline
 from flatfoot.fe import newton
 from flatfoot.fe.hyperelastic import load_laws
 from flatfoot.fe.large_strain import Body
+from flatfoot.interfaces import felupe as felupe_run
 from flatfoot.io import paths
 from flatfoot.mesh.containers import VolumeMesh
 from flatfoot.patient import load_patient
+from flatfoot.standing import physiological
 
 TARGET_S = "≤ 120"  #: issue 33: physiological standing on the default foot, 2 cores
 
@@ -45,9 +47,6 @@ def soft_tissue_problem(mesh: VolumeMesh, up: np.ndarray, push_mm: float = 2.0):
 def rows(patient_id: str = "bodyparts3d_right_foot", steps: int = 4) -> list[tuple[str, str, str]]:
     """The benchmark rows (label, value, target / note); needs the paper book's chapters 1–3 and the converged
     profile's mesh beside them (``make book``)."""
-    from flatfoot.interfaces import felupe as felupe_run  # noqa: PLC0415
-    from flatfoot.standing import physiological  # noqa: PLC0415
-
     phys = config.load_profile("physiological")
     root = pipeline.build_root("converged")
     if not (root / "runs" / patient_id / pipeline.CHAPTERS["mesh"] / "volume_mesh.npz").is_file():

@@ -24,6 +24,7 @@ from flatfoot.fe.contact import Ground, PenaltyContact
 from flatfoot.fe.hyperelastic import HyperelasticLaw, stress_tangent
 from flatfoot.fe.large_strain import Body
 from flatfoot.fe.reference_meshes import box_mesh
+from flatfoot.interfaces import felupe as felupe_run
 
 EDGE_M = 0.01  #: the cube's edge (10 mm, about a heel pad's thickness)
 
@@ -45,8 +46,6 @@ def _homogeneous_P_zz(law: HyperelasticLaw, lam_z: float, lam_t: float) -> tuple
 
 def _compression(law: HyperelasticLaw, strain: float, cells: int, steps: int, element: str, confined: bool,
                  with_felupe: bool) -> dict:
-    from flatfoot.interfaces import felupe as felupe_run  # noqa: PLC0415
-
     m, on = _cube(cells)
     held = [3 * on["x0"], 3 * on["y0"] + 1, 3 * on["bottom"] + 2]
     if confined:
@@ -103,8 +102,6 @@ def domed_block(cells: tuple[int, int, int] = (4, 4, 3), dome_m: float = 0.002):
 def indentation(law: HyperelasticLaw, rise_m: float = 0.003, steps: int = 6, k_N_per_m: float = 50.0,
                 element: str = "tet4", with_felupe: bool = True) -> dict:
     """The domed block pushed onto a rigid plane rising ``rise_m`` (module docstring): contact force per step."""
-    from flatfoot.interfaces import felupe as felupe_run  # noqa: PLC0415
-
     X, tets, bottom, top = domed_block()
     fd = np.sort(np.r_[3 * top, 3 * top + 1, 3 * top + 2])
     body = Body(X, tets, np.zeros(len(tets), int), [law], element)

@@ -14,8 +14,6 @@ import time
 
 import numpy as np
 
-from flatfoot.fe.hyperelastic import HyperelasticLaw
-
 
 def _energy(C, mu, alpha, bulk, log):
     """W(C) of :mod:`flatfoot.fe.hyperelastic` in tensortrax: the Ogden (or neo-Hooke) isochoric part and U(J)."""
@@ -27,15 +25,16 @@ def _energy(C, mu, alpha, bulk, log):
     return W + 0.5 * bulk * (tm.log(J) ** 2 if log else (J - 1.0) ** 2)
 
 
-def umat(law: HyperelasticLaw):
-    """The law as a FElupe material."""
+def umat(law):
+    """The law (a :class:`flatfoot.fe.hyperelastic.HyperelasticLaw`: ``mu_Pa``, ``alpha``, ``bulk_Pa``,
+    ``volumetric``) as a FElupe material."""
     import felupe as fem  # noqa: PLC0415
 
     return fem.Hyperelastic(_energy, mu=law.mu_Pa, alpha=law.alpha, bulk=law.bulk_Pa,
                             log=law.volumetric == "log")
 
 
-def solve_static(points_m: np.ndarray, tets: np.ndarray, law: HyperelasticLaw, fixed_dofs: np.ndarray,
+def solve_static(points_m: np.ndarray, tets: np.ndarray, law, fixed_dofs: np.ndarray,
                  fixed_values: np.ndarray, steps: int, plane: dict | None = None, tol: float = 1e-10) -> dict:
     """Increments λ = 1/steps … 1 of the prescribed displacements ``fixed_values`` at ``fixed_dofs`` (3 i + k).
 

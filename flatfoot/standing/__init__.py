@@ -10,9 +10,9 @@ from flatfoot.standing.model import (
     ground_height_mm,
     key_figures,
     plantar_result,
-    run,
     stiffness_groups,
 )
+from flatfoot.standing.runner import run
 
 __all__ = ["StandingModel", "StandingParams", "build", "checks", "element_stress", "ground_height_mm", "key_figures",
            "plantar_result", "run", "stiffness_groups"]

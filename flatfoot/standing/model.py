@@ -290,17 +290,16 @@ def key_figures(c: dict, res: dict) -> dict:
 def run(mesh: VolumeMesh, tendons: dict[str, dict], body_weight_N: float, axes_long: np.ndarray, up: np.ndarray,
         params: StandingParams | None = None, partial: assembly.PartialMatrices | None = None,
         static: bool = False, sensor_pitch_mm: float = 5.0,
-        steppers: integrate.StepperCache | None = None, log=None) -> dict:
+        steppers: integrate.StepperCache | None = None) -> dict:
     """One standing run (``static``: the static equilibrium instead) reduced to its :func:`key_figures`, with
     ``run_time_s`` and, for a dynamic run, ``kinetic_decays``: one row of a convergence or sensitivity study.
-    ``steppers``: a cache shared by the study's runs, so runs with the same step matrix factorise it once. With a
-    ``soft_tissue_law`` the run is :func:`flatfoot.standing.physiological.run` (static, whatever ``static`` says), and
-    ``log`` receives its Newton progress, one line per iteration."""
+    ``steppers``: a cache shared by the study's runs, so runs with the same step matrix factorise it once. The
+    linear model's run; :func:`flatfoot.standing.runner.run` (exported as ``flatfoot.standing.run``) also takes a
+    profile with a ``soft_tissue_law``."""
     p = params or StandingParams()
-    if p.soft_tissue_law:  # hyperelastic soft tissue: its static equilibrium (there are no dynamics of it yet)
-        from flatfoot.standing import physiological  # noqa: PLC0415 - it builds on this module
-
-        return physiological.run(mesh, tendons, body_weight_N, axes_long, up, p, sensor_pitch_mm, log=log)[0]
+    if p.soft_tissue_law:
+        raise ValueError(f"standing.soft_tissue_law = {p.soft_tissue_law!r}: run it with flatfoot.standing.run "
+                         "(flatfoot.standing.runner), which solves the hyperelastic tissue's static equilibrium")
     t0 = time.perf_counter()
     sm = build(mesh, tendons, body_weight_N, up, p, partial, static=static)
     if static:

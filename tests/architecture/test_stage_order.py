@@ -85,11 +85,12 @@ def test_the_check_catches_an_earlier_stage_importing_a_later_one(tmp_path):
 
 
 #: Imported inside functions on purpose: optional solvers (PARDISO, CHOLMOD), the test-only oracle (scikit-fem),
-#: papermill (only when executing), matplotlib (only when a figure is written), and the libraries whose kernels
+#: papermill (only when executing), matplotlib (only when a figure is written), FElupe and tensortrax (only when the
+#: hyperelastic solid is checked against FElupe), and the libraries whose kernels
 #: :mod:`flatfoot.reproducibility` inspects at the moment it is asked.
 LAZY_ALLOWED = {"pypardiso", "sksparse.cholmod", "skfem", "skfem.helpers", "papermill", "papermill.cli",
                 "papermill.execute", "matplotlib", "matplotlib.pyplot", "threadpoolctl",
-                "numpy._core._multiarray_umath", "numpy", "scipy.linalg"}
+                "numpy._core._multiarray_umath", "numpy", "scipy.linalg", "felupe", "tensortrax.math"}
 
 
 @pytest.mark.parametrize("path", _modules(), ids=lambda p: str(p.relative_to(PACKAGE)))
