@@ -118,6 +118,12 @@ def _residual(pb: StaticProblem, u: np.ndarray, q: np.ndarray, lam: float, tange
     return r_u, r_q, K, delta, F
 
 
+def _gradient(pb: StaticProblem, r_u: np.ndarray, r_q: np.ndarray) -> np.ndarray:
+    """The residual over [u (3n), q (all of the ground's DOFs)]: zero on a prescribed ground's q."""
+    n_q = pb.ground.n_dof if pb.contact is not None else 0
+    return np.r_[r_u, r_q] if pb.n_g else np.r_[r_u, np.zeros(n_q)]
+
+
 def _energy(pb: StaticProblem, u: np.ndarray, q: np.ndarray, lam: float) -> float:
     W = pb.body.energy(u)
     if not np.isfinite(W):
@@ -165,8 +171,8 @@ def _newton_step(pb, K, g_full, delta, unknown, given, change, linear):
     return -linear.solve(H[unknown][:, unknown], g), g
 
 
-def _contact_step(pb: StaticProblem, K: sp.csr_matrix, u: np.ndarray, r_u: np.ndarray, F: np.ndarray, q: np.ndarray,
-                  lam: float, linear: "_LinearSolver") -> np.ndarray:
+def _contact_step(pb: StaticProblem, K: sp.csr_matrix, r_u: np.ndarray, delta: np.ndarray, F: np.ndarray,
+                  q: np.ndarray, lam: float, linear: "_LinearSolver") -> np.ndarray:
     """The Newton step of a force-driven ground with its contact solved exactly for the linearised body.
 
     Linearised at the current state, the body is K_T Δu = −(f_int − λ f_ext) + N F' with the new contact forces
@@ -191,7 +197,7 @@ def _contact_step(pb: StaticProblem, K: sp.csr_matrix, u: np.ndarray, r_u: np.nd
     du0 = factor.solve(-r_body[free])
     if pb.P is None:
         pb.P = normal_selection(pb, free)
-    x_n = pb.X_n + u.reshape(-1, 3)[pb.contact.nodes] @ pb.ground.normal + pb.P @ du0
+    x_n = pb.B.T @ q - delta + pb.P @ du0  # the candidates' heights after the body's own step
     f, q_new, _ = solve_static(FlexibilityColumns(factor, pb.P), x_n, pb.contact.k_N_per_m, pb.B, lam * pb.push())
     du = du0 + factor.solve(pb.P.T @ f)
     return np.r_[du, q_new - q]
@@ -290,16 +296,15 @@ def _increment(pb, u, q, q_start, lam, tol, max_iter, max_halvings, rows, step_n
         if pb.n_g and not (delta >= 0).any():  # a force-driven ground not yet touching: move it to the nearest
             q[0] += -delta.max()
             r_u, r_q, K, delta, F = _residual(pb, u, q, lam, True)
-        g = np.r_[r_u, r_q][unknown] if pb.n_g else r_u[unknown]
+        g = _gradient(pb, r_u, r_q)[unknown]
         rel = _relative(pb, r_u, r_q, lam)
         if rel <= tol and not change.any():
             return True, u, q, it - 1, rel
         # a translating ground's contact solved exactly in the step; a rotating one starts from a settled patch
         # (flatfoot.standing.physiological), where the touching set's step serves and costs far less
-        d = _contact_step(pb, K, u, r_u, F, q, lam, linear) if pb.n_g == 1 and not change.any() else None
+        d = _contact_step(pb, K, r_u, delta, F, q, lam, linear) if pb.n_g == 1 and not change.any() else None
         if d is None:
-            d, g_model = _newton_step(pb, K, np.r_[r_u, r_q] if pb.n_g else np.r_[r_u, np.zeros(len(given) - nf)],
-                                      delta, unknown, given, change, linear)
+            d, g_model = _newton_step(pb, K, _gradient(pb, r_u, r_q), delta, unknown, given, change, linear)
             if change.any():
                 g = g_model  # the prescribed change's work enters the slope
         s, (u1, q1) = _line_search(pb, u, q, lam, unknown, given, d, g, change, rel, max_step_m, max_halvings)
@@ -375,7 +380,7 @@ def _line_search(pb, u, q, lam, unknown, given, d, g, change, rel, max_step_m, m
                 return s, (u1, q1)
             if rel < 1e-4:  # near convergence the energy's change is round-off: judge by the residual
                 r1_u, r1_q, _, _, _ = _residual(pb, u1, q1, lam, False)
-                if np.linalg.norm(np.r_[r1_u, r1_q][unknown] if pb.n_g else r1_u[unknown]) < np.linalg.norm(g):
+                if np.linalg.norm(_gradient(pb, r1_u, r1_q)[unknown]) < np.linalg.norm(g):
                     return s, (u1, q1)
             curvature = E1 - E0 - s * slope
             s = s * float(np.clip(-0.5 * s * slope / curvature if curvature > 0 else 0.5, 0.1, 0.5))

@@ -315,6 +315,13 @@ def run(mesh: VolumeMesh, tendons: dict[str, dict], body_weight_N: float, axes_l
     return out
 
 
+def lame_of_tets(sm: StandingModel, mesh: VolumeMesh) -> tuple[np.ndarray, np.ndarray]:
+    """Each tet's Lamé constants (λ, μ) (Pa) from its region's stiffness group (stabiliser scales included)."""
+    lam = np.array([sm.materials[g].lam for g in sm.groups])[mesh.region]
+    mu = np.array([sm.materials[g].mu for g in sm.groups])[mesh.region]
+    return lam, mu
+
+
 def element_stress(sm: StandingModel, mesh: VolumeMesh, u: np.ndarray) -> dict[str, np.ndarray]:
     """Per tet: the linear-elastic stress σ = λ tr(ε) I + 2μ ε of the displacement ``u`` (Pa), as von Mises and
     minimum principal stress (compression negative), and the volumetric strain."""
@@ -322,8 +329,7 @@ def element_stress(sm: StandingModel, mesh: VolumeMesh, u: np.ndarray) -> dict[s
     U = u.reshape(-1, 3)[mesh.tets]  # (ne, 4, 3)
     grad = np.einsum("eai,eaj->eij", U, G)  # ∂u_i/∂x_j
     eps = 0.5 * (grad + grad.transpose(0, 2, 1))
-    lam = np.array([sm.materials[g].lam for g in sm.groups])[mesh.region]  # per region, then per tet
-    mu = np.array([sm.materials[g].mu for g in sm.groups])[mesh.region]
+    lam, mu = lame_of_tets(sm, mesh)
     tr = np.trace(eps, axis1=1, axis2=2)
     sigma = lam[:, None, None] * tr[:, None, None] * np.eye(3) + 2 * mu[:, None, None] * eps
     dev = sigma - np.trace(sigma, axis1=1, axis2=2)[:, None, None] * np.eye(3) / 3

@@ -41,8 +41,7 @@ def body_of(mesh: VolumeMesh, sm: StandingModel, law_name: str, element: str) ->
                          f"(its laws: {', '.join(laws)})")
     soft_region = np.array([g.split("@")[0] == "soft_tissue" for g in sm.groups])
     soft = soft_region[mesh.region]
-    lam = np.array([sm.materials[g].lam for g in sm.groups])[mesh.region]
-    mu = np.array([sm.materials[g].mu for g in sm.groups])[mesh.region]
+    lam, mu = standing_model.lame_of_tets(sm, mesh)
     nodes = mesh.nodes_m
     K_lin = assembly.stiffness(nodes, mesh.tets[~soft], lam[~soft], mu[~soft])
     return Body(nodes, mesh.tets[soft], np.zeros(int(soft.sum()), int), [laws[law_name]], element, K_lin)
@@ -74,7 +73,9 @@ def solve(mesh: VolumeMesh, tendons: dict[str, dict], body_weight_N: float, up: 
         raise ValueError("standing.soft_tissue_law is empty: this profile's soft tissue is the linear Table I one "
                          "(use flatfoot.standing.run); name a law of data/hyperelastic_laws.csv")
     t0 = time.perf_counter()
-    sm = standing_model.build(mesh, tendons, body_weight_N, up, replace(p, ground_rotates=False), static=True)
+    # the linear model's loads, contact and ground; its own K is not used, so it is built of plain tets
+    sm = standing_model.build(mesh, tendons, body_weight_N, up,
+                              replace(p, ground_rotates=False, soft_tissue_element="tet4"), static=True)
     body = body_of(mesh, sm, p.soft_tissue_law, p.soft_tissue_element)
     m = sm.model
     dofs = m.constraints.dofs
