@@ -89,3 +89,106 @@ def solve_static(points_m: np.ndarray, tets: np.ndarray, law, fixed_dofs: np.nda
                                    @ np.asarray(plane["normal"], float)))
     return {"reactions": np.array(reactions), "contact_force_N": np.array(contact_N),
             "u": field[0].values[:n].copy(), "run_time_s": time.perf_counter() - t0}
+
+
+def _hooke(E_Pa: np.ndarray, nu: np.ndarray):
+    """Small-strain isotropic Hooke's law with one (E, ν) per cell, as a FElupe material (FElupe's
+    ``LinearElastic`` takes one pair for the whole body): σ = λ tr(ε) I + 2μ ε, ℂ = λ I⊗I + 2μ 𝕀ˢʸᵐ."""
+    import felupe as fem  # noqa: PLC0415
+
+    lam = E_Pa * nu / ((1 + nu) * (1 - 2 * nu))
+    mu = E_Pa / (2 * (1 + nu))
+    eye = np.eye(3)
+    sym = 0.5 * (np.einsum("ik,jl->ijkl", eye, eye) + np.einsum("il,jk->ijkl", eye, eye))
+    C = (np.einsum("ij,kl->ijkl", eye, eye)[..., None, None] * lam + 2 * sym[..., None, None] * mu)
+
+    def stress(x):
+        F, statevars = x[0], x[-1]
+        H = F - eye[:, :, None, None]
+        eps = 0.5 * (H + H.transpose(1, 0, 2, 3))
+        tr = np.trace(eps)
+        return [lam * tr * eye[:, :, None, None] + 2 * mu * eps, statevars]
+
+    def elasticity(x):
+        return [C]
+
+    return fem.Material(stress, elasticity)
+
+
+def solve_linear_plane(points_m: np.ndarray, tets: np.ndarray, E_Pa: np.ndarray, nu: np.ndarray,
+                       fixed_nodes: np.ndarray, forces_N: np.ndarray, candidates: np.ndarray, k_N_per_m: float,
+                       normal: np.ndarray, plane_point_m: np.ndarray, push_N: float, guess_m: float,
+                       rtol: float = 1e-9, max_solves: int = 30, log=None) -> dict:
+    """Linear-elastic static standing in FElupe: small-strain ``LinearElastic`` tets (E, ν per tet), the
+    ``fixed_nodes`` held, nodal ``forces_N`` (n, 3), and a rigid plane (``ContactRigidPlane``, frictionless,
+    penalty ``k_N_per_m`` per candidate node) through ``plane_point_m`` with its ``normal`` towards the body, pushed
+    into ``candidates`` until its contact force is ``push_N``.
+
+    FElupe's plane moves where it is told, so the push is found by solving for the plane's advance d along the
+    normal: FElupe's Newton–Raphson solves the foot at each d, and the secant method (regula falsi with the Illinois
+    weighting once the push is bracketed) moves d until the contact force is within ``rtol`` of the push, starting
+    from d = 0 (the plane touching at rest) and ``guess_m``.
+
+    Returns {"u": (n, 3) m, "contact_force_N": (len(candidates),) normal force per candidate, "advance_m": d,
+    "solves", "newton_iterations", "run_time_s"}."""
+    import felupe as fem  # noqa: PLC0415
+    import pypardiso  # noqa: PLC0415
+
+    t0 = time.perf_counter()
+    points_m = np.asarray(points_m, float)
+    n = len(points_m)
+    normal = np.asarray(normal, float) / np.linalg.norm(normal)
+    mesh = fem.Mesh(np.vstack([points_m, plane_point_m]), np.asarray(tets, np.int64), "tetra")
+    mesh.points_without_cells = np.zeros(0, dtype=int)  # the plane's centre point carries its own DOFs
+    field = fem.FieldContainer([fem.Field(fem.RegionTetra(mesh), dim=3)])
+    solid = fem.SolidBody(_hooke(np.asarray(E_Pa, float), np.asarray(nu, float)), field)
+    loaded = np.flatnonzero(np.abs(forces_N).sum(axis=1) > 0)
+    load = fem.PointLoad(field, loaded, np.asarray(forces_N, float)[loaded])
+    candidates = np.asarray(candidates, np.int64)
+    plane = fem.ContactRigidPlane(field, points=candidates, centerpoint=n, normal=normal, multiplier=float(k_N_per_m))
+    held = np.zeros(n + 1, bool)
+    held[np.asarray(fixed_nodes, np.int64)] = True
+    centre = np.zeros(n + 1, bool)
+    centre[n] = True
+    bounds = {"fixed": fem.Boundary(field[0], mask=held), "plane": fem.Boundary(field[0], mask=centre)}
+    its = []
+
+    def force(d: float) -> float:
+        bounds["plane"].update(d * normal)
+        dof0, dof1 = fem.dof.partition(field, bounds)
+        res = fem.newtonraphson(field, items=[solid, load, plane], dof1=dof1, dof0=dof0,
+                                ext0=fem.dof.apply(field, bounds, dof0), tol=1e-10, verbose=0,
+                                solver=pypardiso.spsolve)
+        its.append(int(res.iterations))
+        f = plane.assemble.vector().toarray().ravel()
+        if log:
+            log(f"FElupe: plane advanced {d * 1e3:.4f} mm, contact force {f[3 * n:3 * n + 3] @ normal:.2f} N "
+                f"({res.iterations} Newton iterations)")
+        return float(f[3 * n:3 * n + 3] @ normal)  # the foot's push on the plane's centre point
+
+    tried = [(0.0, force(0.0)), (guess_m, force(guess_m))]  # the tendons alone may press the sole on the plane
+    for _ in range(max_solves):
+        d_last, f_last = tried[-1]
+        if abs(f_last - push_N) <= rtol * push_N:
+            break
+        below = max(d for d, f in tried if f <= push_N) if any(f <= push_N for _, f in tried) else 0.0
+        above = sorted((d, f) for d, f in tried if f > push_N)
+        if len(above) >= 2:  # the secant through the two nearest points above: on a convex F it stays above
+            (a, fa), (b, fb) = above[:2]
+            d = a - (fa - push_N) * (b - a) / (fb - fa)
+        elif above:  # one point above: halve the bracket for a second
+            d = 0.5 * (below + above[0][0])
+        else:  # all below: the secant of the two farthest overshoots the root (F is convex)
+            (a, fa), (b, fb) = sorted(tried)[-2:]
+            d = b + (push_N - fb) * (b - a) / (fb - fa) if fb > fa else 2 * b
+        if above and not below < d < above[0][0]:
+            d = 0.5 * (below + above[0][0])
+        tried.append((d, force(d)))
+    else:
+        raise RuntimeError(f"FElupe's plane did not reach the push of {push_N:.1f} N in {max_solves} solves "
+                           f"(last {tried[-1][1]:.3f} N at {tried[-1][0] * 1e3:.4f} mm)")
+    its_total = int(sum(its))
+    fvec = plane.assemble.vector().toarray().ravel()[:3 * n].reshape(-1, 3)
+    return {"u": field[0].values[:n].copy(), "contact_force_N": -fvec[candidates] @ normal,
+            "advance_m": tried[-1][0], "solves": len(its), "newton_iterations": its_total,
+            "run_time_s": time.perf_counter() - t0}
