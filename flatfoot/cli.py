@@ -10,7 +10,7 @@ import json
 import sys
 from pathlib import Path
 
-from flatfoot import config, pipeline, reproducibility
+from flatfoot import config, pipeline, reproducibility, standing
 from flatfoot.bench import main as bench_main
 from flatfoot.book_checks import (
     copy_for_book,
@@ -22,6 +22,7 @@ from flatfoot.book_checks import (
 from flatfoot.io import atomic, datasets, paths
 from flatfoot.patient import PatientError, load_patient
 from flatfoot.patient.phantom import write_phantom
+from flatfoot.standing import febio
 
 
 def _check_patient(args) -> int:
@@ -118,6 +119,29 @@ def _run(args) -> int:
     return 0
 
 
+def _export_febio(args) -> int:
+    """The static standing case of a run folder (``build/runs/<patient>``, or ``build/<profile>/runs/<patient>``)
+    as an FEBio 4.0 file, from the chapters' saved outputs (chapters 1–3) and the profile's standing choices."""
+    run_dir = Path(args.run_dir)
+    marker = run_dir / "patient_folder.txt"
+    if not marker.is_file():
+        raise pipeline.StageMissing(f"{run_dir}: not a run folder (no patient_folder.txt); give build/runs/<patient> "
+                                    "or build/<profile>/runs/<patient> after `make book` or `flatfoot run`")
+    root = run_dir.resolve().parent.parent
+    name = args.profile or (root.name if (paths.ROOT / "params" / f"{root.name}.yaml").is_file() else "paper")
+    profile = config.load_profile(name)
+    patient = load_patient(marker.read_text().strip())
+    s = pipeline.load_stage(patient, "surfaces", root)
+    c = pipeline.load_stage(patient, "connective", root)
+    mesh = pipeline.load_stage(patient, "mesh", root)
+    sm = standing.build(mesh, c.tendons, patient.subject.body_weight_N, s.axes.up, profile.standing, static=True)
+    out = febio.write(args.out, sm, mesh, profile.standing, profile.name)
+    print(f"{out}: FEBio {febio.SPEC_VERSION} file of patient '{patient.id}', profile {profile.name}: "
+          f"{len(mesh.nodes_mm):,} nodes, {len(mesh.tets):,} tets, {len(sm.plantar)} contact candidates, "
+          f"push {sm.body_weight_N:.0f} N")
+    return 0
+
+
 def _kernels(args) -> int:
     fp = reproducibility.fingerprint()
     print(json.dumps({**fp, "pinned": reproducibility.pinned(fp)}, indent=1))
@@ -165,12 +189,19 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--until", choices=pipeline.STAGES, default="standing", help="the last stage to run")
     p.add_argument("--build", help="the build folder (default build/; other profiles under build/<profile>/)")
     p.set_defaults(run=_run)
+    p = sub.add_parser("export-febio", help="write a run's standing case as an FEBio 4.0 input file")
+    p.add_argument("run_dir", help="a run folder: build/runs/<patient> (or build/<profile>/runs/<patient>)")
+    p.add_argument("-o", "--out", required=True, help="the .feb file to write")
+    p.add_argument("--profile", help="the profile (default: the one the run folder's build root is named after, "
+                                     "else paper)")
+    p.set_defaults(run=_export_febio)
     p = sub.add_parser("kernels", help="print the numerical kernels in force and whether they are make's pinned ones")
     p.set_defaults(run=_kernels)
     args = parser.parse_args(argv)
     try:
         return args.run(args)
-    except (PatientError, datasets.DatasetError, config.ProfileError, pipeline.StageMissing) as err:
+    except (PatientError, datasets.DatasetError, config.ProfileError, pipeline.StageMissing,
+            febio.FebioExportError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
 

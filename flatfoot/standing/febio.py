@@ -213,5 +213,9 @@ def text(sm: StandingModel, mesh: VolumeMesh, params: StandingParams, profile: s
 def write(path: str | Path, sm: StandingModel, mesh: VolumeMesh, params: StandingParams, profile: str = "") -> Path:
     """Write the ``.feb`` file (atomically: a failed export leaves no partial file). Returns the path."""
     path = Path(path)
-    atomic.write_text(path, text(sm, mesh, params, profile))
+    try:
+        content = text(sm, mesh, params, profile)
+    except FebioExportError as err:
+        raise FebioExportError(f"{path}: {err}") from None
+    atomic.write_text(path, content)
     return path

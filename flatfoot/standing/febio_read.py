@@ -300,15 +300,15 @@ def _tributary_m2(nodes_m: np.ndarray, facets: np.ndarray, at: np.ndarray) -> np
     return out[at]
 
 
-def roundtrip(sm: StandingModel, path: str | Path) -> dict:
+def roundtrip(sm: StandingModel, path: str | Path, ours: integrate.State | None = None) -> dict:
     """The file at ``path`` (written from ``sm``) read back and rebuilt: the largest entry of K_file − K over the
     largest of K, and the static standing of both (largest displacement and contact-force differences over the
-    largest of ours)."""
+    largest of ours). ``ours``: ``sm``'s static equilibrium, when already solved."""
     feb = read(path)
     rb = to_model(feb)
     m = sm.model
     dK = float(abs(rb.model.K - m.K).max() / abs(m.K).max())
-    st_ours = sm.static_state or integrate.static_equilibrium(m)
+    st_ours = ours or sm.static_state or integrate.static_equilibrium(m)
     st_file = integrate.static_equilibrium(rb.model)
     du = float(np.abs(st_file.u - st_ours.u).max() / np.abs(st_ours.u).max())
     df = float(np.abs(st_file.contact_f - st_ours.contact_f).max() / np.abs(st_ours.contact_f).max())

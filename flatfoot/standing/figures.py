@@ -137,3 +137,23 @@ def fig4b(simulated: SensorGrid, measured: SensorGrid, path: str | Path, measure
     if title:
         fig.text(0.01, 0.005, title, fontsize=5)
     return atomic.write_figure(fig, path, bbox_inches="tight")
+
+
+def peer_comparison(f_ours_N: np.ndarray, f_peer_N: np.ndarray, u_ours_m: np.ndarray, u_peer_m: np.ndarray,
+                    path: str | Path, peer: str = "FElupe", title: str | None = None) -> Path:
+    """Left: each contact candidate's force, ours against the peer solver's (N; the diagonal: agreement); right:
+    the nodal displacement difference |u_peer − u_ours| over our largest displacement (log scale, every node)."""
+    fig, (a, b) = plt.subplots(1, 2, figsize=(10, 3.6), dpi=130)
+    top = max(float(f_ours_N.max()), float(f_peer_N.max()), 1e-12)
+    a.plot([0, top], [0, top], color="grey", lw=0.8)
+    a.scatter(f_ours_N, f_peer_N, s=8)
+    a.set_xlabel("contact force per node, flatfoot (N)")
+    a.set_ylabel(f"contact force per node, {peer} (N)")
+    d = np.linalg.norm(np.asarray(u_peer_m) - np.asarray(u_ours_m), axis=1) / np.abs(u_ours_m).max()
+    b.hist(np.log10(np.maximum(d, 1e-18)), bins=50)
+    b.set_xlabel(f"log₁₀ |u({peer}) − u(flatfoot)| / max |u|   (held nodes: −18)")
+    b.set_ylabel("nodes")
+    if title:
+        fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    return atomic.write_figure(fig, path, bbox_inches="tight")

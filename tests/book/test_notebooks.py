@@ -10,6 +10,8 @@ import ast
 import json
 import re
 import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import nbformat
@@ -34,7 +36,9 @@ SUMMARY_KEYS = {
     "05_balanced_standing": {"peak_pressure_kPa", "mean_pressure_kPa", "contact_area_cm2", "contact_force_N",
                              "body_weight_N", "force_balance_error_pct", "rearfoot_share_pct", "midfoot_share_pct",
                              "forefoot_share_pct", "arch_index", "sensor_peak_pressure_kPa", "sensor_force_error_pct",
-                             "settled", "run_time_s"},
+                             "settled", "run_time_s", "febio_file", "febio_roundtrip_K_rel_diff", "peer_solver",
+                             "peer_displacement_max_rel_diff", "peer_contact_force_rel_diff",
+                             "peer_peak_pressure_rel_diff"},
     "06_validation": {
         "peak_pressure_kPa", "peak_pressure_kPa_band_low", "peak_pressure_kPa_band_high", "contact_area_cm2",
         "contact_area_cm2_band_low", "rearfoot_share_pct", "midfoot_share_pct", "forefoot_share_pct", "arch_index",
@@ -141,6 +145,16 @@ def test_notebooks_run_on_ci_profile(patient, patient_id, tmp_path):
     assert st["force_balance_error_pct"] <= 0.5 and st["reaction_balance_error_pct"] <= 0.5
     assert st["kinetic_decays"] is True and st["contact_force_N"] == pytest.approx(st["body_weight_N"], rel=5e-3)
     assert st["sensor_force_error_pct"] < 0.5  # issue 32: the emulated platform conserves the contact force
+    # issue 37: the FEBio file reads back into the same model, and FElupe solving its case agrees with ours
+    run_dir = paths.ROOT / "build" / "ci" / "runs" / patient_id
+    assert (run_dir / st["febio_file"]).is_file() and st["febio_roundtrip_K_rel_diff"] <= 1e-12
+    assert st["peer_solver"] == "FElupe" and st["peer_displacement_max_rel_diff"] < 1e-8
+    assert st["peer_contact_force_rel_diff"] < 1e-8 and st["peer_peak_pressure_rel_diff"] < 1e-8
+    cli = subprocess.run([sys.executable, "-m", "flatfoot.cli", "export-febio", str(run_dir), "-o",
+                          str(tmp_path / "cli.feb")], capture_output=True, text=True)
+    assert cli.returncode == 0, cli.stderr
+    # the command writes the chapter's file from the saved stages (the profile from the build root's name)
+    assert (tmp_path / "cli.feb").read_text() == (run_dir / st["febio_file"]).read_text()
     va = summary(patient_id, "06_validation")  # issue 7's validation chapter on the ci profile
     assert va["n_mesh_levels"] == 3 and va["settled_by_t_end"] is True and va["max_numerical_factor_change_pct"] < 1
     root = paths.ROOT / "build" / "ci"
