@@ -197,7 +197,7 @@ def text(sm: StandingModel, mesh: VolumeMesh, params: StandingParams, profile: s
                      f'</relative><value lc="1">{_vec(f[nodes[0]])}</value><shell_bottom>0</shell_bottom></nodal_load>')
     lines += ["  </Loads>", "  <Contact>",
               '    <contact name="sole_ground" type="sliding-elastic" surface_pair="sole_on_ground">'
-              f"<laugon>PENALTY</laugon><penalty>{eps_Pa_per_m * 1e-9:.17g}</penalty><auto_penalty>0</auto_penalty>"
+              f"<laugon>0</laugon><penalty>{eps_Pa_per_m * 1e-9:.17g}</penalty><auto_penalty>0</auto_penalty>"
               "<two_pass>0</two_pass><tension>0</tension><fric_coeff>0</fric_coeff><search_tol>0.01</search_tol>"
               "<symmetric_stiffness>1</symmetric_stiffness><tolerance>0.2</tolerance></contact>",
               "  </Contact>", "  <LoadData>",
