@@ -119,15 +119,17 @@ def solve_linear_plane(points_m: np.ndarray, tets: np.ndarray, E_Pa: np.ndarray,
                        fixed_nodes: np.ndarray, forces_N: np.ndarray, candidates: np.ndarray, k_N_per_m: float,
                        normal: np.ndarray, plane_point_m: np.ndarray, push_N: float, guess_m: float,
                        rtol: float = 1e-9, max_solves: int = 30, log=None) -> dict:
-    """Linear-elastic static standing in FElupe: small-strain ``LinearElastic`` tets (E, ν per tet), the
+    """Linear-elastic static standing in FElupe: small-strain tets with one (E, ν) each (:func:`_hooke`), the
     ``fixed_nodes`` held, nodal ``forces_N`` (n, 3), and a rigid plane (``ContactRigidPlane``, frictionless,
     penalty ``k_N_per_m`` per candidate node) through ``plane_point_m`` with its ``normal`` towards the body, pushed
     into ``candidates`` until its contact force is ``push_N``.
 
     FElupe's plane moves where it is told, so the push is found by solving for the plane's advance d along the
-    normal: FElupe's Newton–Raphson solves the foot at each d, and the secant method (regula falsi with the Illinois
-    weighting once the push is bracketed) moves d until the contact force is within ``rtol`` of the push, starting
-    from d = 0 (the plane touching at rest) and ``guess_m``.
+    normal: FElupe's Newton–Raphson solves the foot at each d, and d moves until the contact force F(d) is within
+    ``rtol`` of the push, from d = 0 (the plane touching at rest) and ``guess_m``. F is piecewise linear, increasing
+    and convex in d (each node that touches adds stiffness), so a secant through two points above the push lands
+    above it again and converges from above, exactly once both lie on the last linear piece; points above are
+    first found by extrapolating from below and by halving the bracket.
 
     Returns {"u": (n, 3) m, "contact_force_N": (len(candidates),) normal force per candidate, "advance_m": d,
     "solves", "newton_iterations", "run_time_s"}."""
@@ -168,8 +170,7 @@ def solve_linear_plane(points_m: np.ndarray, tets: np.ndarray, E_Pa: np.ndarray,
 
     tried = [(0.0, force(0.0)), (guess_m, force(guess_m))]  # the tendons alone may press the sole on the plane
     for _ in range(max_solves):
-        d_last, f_last = tried[-1]
-        if abs(f_last - push_N) <= rtol * push_N:
+        if abs(tried[-1][1] - push_N) <= rtol * push_N:
             break
         below = max(d for d, f in tried if f <= push_N) if any(f <= push_N for _, f in tried) else 0.0
         above = sorted((d, f) for d, f in tried if f > push_N)

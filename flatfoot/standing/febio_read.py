@@ -117,6 +117,8 @@ def problems(root: ET.Element) -> list[str]:
     bad = [nd.get("id") for nodes in mesh.findall("Nodes") for nd in nodes if len(_floats(nd.text)) != 3]
     if bad:
         out.append(f"<Nodes>: nodes {bad[:5]} do not have three coordinates")
+    coords = None if bad or ids != list(range(1, n + 1)) else \
+        np.array([_floats(nd.text) for nodes in mesh.findall("Nodes") for nd in nodes])
     eid, parts = 1, set()
     for el in mesh.findall("Elements"):
         typ, name = el.get("type"), el.get("name")
@@ -124,16 +126,8 @@ def problems(root: ET.Element) -> list[str]:
             out.append(f"<Elements name=\"{name}\">: element type {typ!r} is not tet4 or hex8")
             continue
         parts.add(name)
-        for e in el:
-            conn = _ints(e.text)
-            if int(e.get("id")) != eid:
-                out.append(f"part '{name}': element id {e.get('id')} where {eid} comes next (ids run on across parts)")
-                break
-            if len(conn) != NODES_PER[typ] or conn.min() < 1 or conn.max() > n:
-                out.append(f"part '{name}', element {eid}: {len(conn)} nodes, ids {conn.min()}…{conn.max()} "
-                           f"({NODES_PER[typ]} nodes of 1…{n} needed)")
-                break
-            eid += 1
+        out += _element_problems(name, typ, el, eid, n, coords)
+        eid += len(el)
     doms = {d.get("name"): d.get("mat") for d in root.find("MeshDomains")}
     out += [f"part '{p}' has no <SolidDomain>" for p in sorted(parts - set(doms))]
     out += [f"<SolidDomain name=\"{d}\">: no such part" for d in sorted(set(doms) - parts)]
@@ -182,6 +176,29 @@ def problems(root: ET.Element) -> list[str]:
         if c.get("type") != "sliding-elastic" or float(c.findtext("penalty") or 0) <= 0:
             out.append(f"contact '{c.get('name')}': a sliding-elastic contact with a positive <penalty> expected")
     return out
+
+
+def _element_problems(name: str, typ: str, el: ET.Element, first_id: int, n: int,
+                      coords: np.ndarray | None) -> list[str]:
+    """The rules one ``<Elements>`` part breaks: ids running on from ``first_id``, its type's node count, node ids
+    in 1…``n``, and (tet4, given the ``coords``) a positive volume, nodes 1–3 anticlockwise seen from node 4."""
+    ids = np.array([int(e.get("id")) for e in el], dtype=np.int64)
+    wrong = np.flatnonzero(ids != first_id + np.arange(len(ids)))
+    if len(wrong):
+        return [f"part '{name}': element id {ids[wrong[0]]} where {first_id + wrong[0]} comes next (ids run on "
+                "across parts)"]
+    conn = [_ints(e.text) for e in el]
+    for i, c in enumerate(conn):
+        if len(c) != NODES_PER[typ] or c.min() < 1 or c.max() > n:
+            return [f"part '{name}', element {ids[i]}: {len(c)} nodes, ids {c.min()}…{c.max()} "
+                    f"({NODES_PER[typ]} nodes of 1…{n} needed)"]
+    if typ != "tet4" or coords is None or not conn:
+        return []
+    x = coords[np.array(conn) - 1]  # (k, 4, 3)
+    vol = np.linalg.det(x[:, 1:] - x[:, :1]) / 6
+    flat = np.flatnonzero(vol <= 0)
+    return [f"part '{name}': {len(flat)} tet4 elements with a volume ≤ 0 (first: element {ids[flat[0]]}); FEBio "
+            "needs nodes 1–3 anticlockwise seen from node 4"] if len(flat) else []
 
 
 def _params(m: ET.Element) -> dict:

@@ -57,6 +57,8 @@ def test_the_checks_name_each_rule_a_broken_file_breaks(block_foot, tmp_path):  
         "element node": (good.replace('<elem id="1">', f'<elem id="1">{n + 99},', 1), "nodes of 1…"),
         "element id": (good.replace('<elem id="2">', '<elem id="7">', 1), "element id 7 where 2 comes next"),
         "node set": (good.replace('node_set="fixed"', 'node_set="shank"', 1), "no node set 'shank'"),
+        "inverted tet": (re.sub(r'<elem id="3">(\d+),(\d+),', r'<elem id="3">\2,\1,', good, count=1),
+                         "1 tet4 elements with a volume ≤ 0 (first: element 3)"),
         "load curve": (good.replace('lc="1"', 'lc="2"', 1), "load curve 2"),
         "domain": (good.replace('<SolidDomain name="ground" mat="ground"/>', ""), "part 'ground' has no"),
         "section": (good.replace("<Loads>", "<Loadz>").replace("</Loads>", "</Loadz>"), "<Loadz>: not a section"),
