@@ -1,0 +1,137 @@
+"""Verification of the deformable contact (:mod:`flatfoot.fe.articulation`) against analytical solutions.
+
+- :func:`two_blocks`: two elastic blocks stacked on non-matching meshes, the lower one on rollers, the upper one
+  pressed by a uniform pressure p on its top, every side free to expand. The exact solution is uniaxial stress
+  σ_zz = −p throughout, so the contact pressure is p everywhere on the interface (the contact patch test).
+- :func:`hertz_on_block`: an elastic hemisphere pressed on an elastic block of the same material (Hertz, Johnson,
+  *Contact Mechanics*, 1985, §4.2, with E* = E / (2 (1 − ν²)) for the pair). Two faceted spheres pole to pole were
+  tried first: at a stiff penalty the penetration (0.07 µm) is far below the facets' sagitta (h²/8R ≈ 1.6 µm for
+  0.5 mm facets), the contact then runs over facet edges and vertices, and Newton stalls; a flat master face
+  has no such roughness.
+SI units.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from flatfoot.fe import assembly, hertz, newton
+from flatfoot.fe.articulation import ContactBody, Interface, LinearBody
+from flatfoot.fe.reference_meshes import box_mesh, faces_on
+
+
+def _tributary(nodes: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """A third of each triangle's area to each of its nodes (n,) (m²)."""
+    a, b, c = (nodes[faces[:, i]] for i in range(3))
+    area = 0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1)
+    return np.bincount(faces.ravel(), weights=np.repeat(area / 3, 3), minlength=len(nodes))
+
+
+def _outward(nodes: np.ndarray, faces: np.ndarray, direction: np.ndarray) -> np.ndarray:
+    """``faces`` ordered so that their normals point along ``direction`` (a plane's outward side)."""
+    n = np.cross(nodes[faces[:, 1]] - nodes[faces[:, 0]], nodes[faces[:, 2]] - nodes[faces[:, 0]])
+    out = faces.copy()
+    flip = n @ direction < 0
+    out[flip] = out[flip][:, ::-1]
+    return out
+
+
+def two_blocks(L: float = 0.01, H: float = 0.005, cells_lower: int = 5, cells_upper: int = 7,
+               E_Pa: float = 1.0e6, nu: float = 0.4, p_Pa: float = 1.0e4, k_p_Pa_per_m: float = 1.0e11,
+               level: int = 1) -> dict:
+    """The contact patch test (module docstring). The upper block's bottom face is the slave face (4**``level``
+    points per triangle). Returns the slave nodes' pressures (force over tributary area) against p: their largest
+    and mean relative error, the force balance, the Newton iterations."""
+    lo = box_mesh((L, L, H), (cells_lower, cells_lower, 3))
+    up = box_mesh((L, L, H), (cells_upper, cells_upper, 4))
+    nodes = np.vstack([lo.nodes - [0, 0, H], up.nodes])
+    n_lo = len(lo.nodes)
+    tets = np.vstack([lo.tets, up.tets + n_lo])
+    lam, mu = E_Pa * nu / ((1 + nu) * (1 - 2 * nu)), E_Pa / (2 * (1 + nu))
+    K = assembly.stiffness(nodes, tets, np.full(len(tets), lam), np.full(len(tets), mu))
+    top_lo = np.isclose(nodes[:, 2], 0.0) & (np.arange(len(nodes)) < n_lo)
+    bottom_up = np.isclose(nodes[:, 2], 0.0) & (np.arange(len(nodes)) >= n_lo)
+    master = _outward(nodes, faces_on(lo, top_lo[:n_lo]), np.array([0, 0, 1.0]))
+    slave_faces = faces_on(up, bottom_up[n_lo:]) + n_lo
+    itf = Interface("blocks", slave_faces, master, k_p_Pa_per_m, level=level)
+    slave = itf.slave
+    area = _tributary(nodes, slave_faces)[slave]
+    top = np.flatnonzero(np.isclose(nodes[:, 2], H) & ~top_lo)
+    f_ext = np.zeros((len(nodes), 3))
+    top_faces = faces_on(up, np.isclose(up.nodes[:, 2], H)) + n_lo
+    f_ext[:, 2] = -p_Pa * _tributary(nodes, top_faces)
+    # rollers: the lower block's bottom in z, both blocks' x = 0 and y = 0 sides in x and y (symmetry planes)
+    fixed = np.r_[3 * np.flatnonzero(np.isclose(nodes[:, 2], -H)) + 2, 3 * np.flatnonzero(np.isclose(nodes[:, 0], 0)),
+                  3 * np.flatnonzero(np.isclose(nodes[:, 1], 0)) + 1]
+    body = ContactBody(LinearBody(nodes, K), [itf])
+    res = newton.solve(newton.StaticProblem(body, f_ext.ravel(), np.unique(fixed)), steps=1, tol=1e-10)
+    f = body.forces(res.u)["blocks"]
+    p = f / area
+    err = np.abs(p / p_Pa - 1)
+    return {"p_rel_error_max": float(err.max()), "p_rel_error_mean": float(err.mean()),
+            "force_balance_rel_error": float(abs(f.sum() - p_Pa * L * L) / (p_Pa * L * L)),
+            "newton_iterations": res.iterations, "n_slave": int(len(slave)), "n_master_facets": int(len(master)),
+            "top_uz_m": float(res.u.reshape(-1, 3)[top, 2].mean())}
+
+
+def graded_block(half_width_m: float, depth_m: float, cells: tuple[int, int], power: float = 2.0):
+    """A structured tet mesh of [−W, W]² × [−D, 0], its nodes crowded towards the top's centre: the grid's
+    coordinates s ∈ [−1, 1] (in depth t ∈ [0, 1]) mapped to W sign(s)|s|^power (−D t^power). Returns the
+    :class:`~flatfoot.fe.reference_meshes.RefMesh` (a monotone map per axis keeps every tet positive)."""
+    n_xy, n_z = cells
+    m = box_mesh((2.0, 2.0, 1.0), (n_xy, n_xy, n_z))
+    s = m.nodes[:, :2] - 1.0
+    m.nodes = np.c_[half_width_m * np.sign(s) * np.abs(s) ** power, -depth_m * (1.0 - m.nodes[:, 2]) ** power]
+    return m
+
+
+def hertz_on_block(case: hertz.HertzCase = hertz.HertzCase(), h_pole_m: float = 5e-4,
+                   zones: tuple[tuple[float, float], ...] = ((1.5, 0.4), (4.0, 1.0)), block_cells: tuple[int, int] =
+                   (24, 12), level: int = 1) -> dict:
+    """The hemisphere of ``case`` (radius R, E, ν; pole at the origin, flat face held and moved down) pressed on a
+    block of the same material, 20 R wide and 10 R deep on a fixed base, its top at z = 0 (a deformable half-space
+    for a ≪ R): Hertz (Johnson 1985, §4.2) with E* = E / (2 (1 − ν²)) for the pair and the sphere's R:
+    a = (3 F R / (4 E*))^(1/3), p0 = 3 F / (2 π a²), approach δ = a² / R. The hemisphere's face near the pole is
+    the slave face (area penalty ``case.k_pressure_Pa_per_m``), the block's top the master. Its flat face is moved
+    down by the approach δ of ``case.force_N``; the contact radius from the slave forces' second moment,
+    a = √(5⟨r²⟩/2), and the peak of the semi-ellipse fitted to the nodal pressures (as
+    :func:`flatfoot.fe.hertz.solve`) against Hertz's for the force the solve transmits."""
+    V, T, F = hertz.mesh(case, h_pole_m, 1.06, zones)  # pole at the origin, flat face at z = R
+    R = case.radius_m
+    blk = graded_block(R, R / 2, block_cells)
+    n1 = len(V)
+    nodes, tets = np.vstack([V, blk.nodes]), np.vstack([T, blk.tets + n1])
+    lam = case.E_Pa * case.nu / ((1 + case.nu) * (1 - 2 * case.nu))
+    mu = case.E_Pa / (2 * (1 + case.nu))
+    K = assembly.stiffness(nodes, tets, np.full(len(tets), lam), np.full(len(tets), mu))
+    near = (V[F][:, :, 2] < 0.3 * R).all(axis=1)
+    top = np.isclose(blk.nodes[:, 2], 0.0)
+    master = _outward(blk.nodes, faces_on(blk, top), np.array([0.0, 0.0, 1.0])) + n1
+    itf = Interface("sphere_on_block", F[near], master, case.k_pressure_Pa_per_m, level=level)
+    slave = itf.slave
+    area = _tributary(V, F[near])
+    E_star = case.E_Pa / (2 * (1 - case.nu ** 2))
+    a = (3 * case.force_N * R / (4 * E_star)) ** (1 / 3)
+    delta = a ** 2 / R
+    held = np.flatnonzero(np.isclose(V[:, 2], R, atol=1e-9 * R))
+    base = n1 + np.flatnonzero(np.isclose(blk.nodes[:, 2], -R / 2))
+    dofs = np.r_[(3 * held[:, None] + np.arange(3)).ravel(), (3 * base[:, None] + np.arange(3)).ravel()]
+    values = np.zeros(len(dofs))
+    values[2:3 * len(held):3] = -delta
+    body = ContactBody(LinearBody(nodes, K), [itf])
+    res = newton.solve(newton.StaticProblem(body, None, dofs, values), steps=4, tol=1e-9)
+    f = body.forces(res.u)["sphere_on_block"]
+    force = float(f.sum())
+    a_h = (3 * force * R / (4 * E_star)) ** (1 / 3)
+    p0_h = 3 * force / (2 * np.pi * a_h ** 2)
+    p = f / area[slave]
+    r = np.linalg.norm(V[slave, :2], axis=1)
+    a_fe = float(np.sqrt(2.5 * (f @ r ** 2) / force))
+    shape = np.sqrt(np.clip(1 - (r / a_fe) ** 2, 0.0, None))
+    w = area[slave]
+    p0_fe = float((w * p) @ shape / (w @ shape ** 2))
+    return {"a_m": a_fe, "a_hertz_m": a_h, "p0_Pa": p0_fe, "p0_hertz_Pa": p0_h, "force_N": force,
+            "force_hertz_N": case.force_N, "radius_rel_error": abs(a_fe - a_h) / a_h,
+            "peak_rel_error": abs(p0_fe - p0_h) / p0_h, "approach_force_rel_error": abs(force - case.force_N) /
+            case.force_N, "newton_iterations": res.iterations, "n_nodes": int(len(nodes)),
+            "n_tets": int(len(tets)), "n_contact_nodes": int((f > 0).sum()), "r_m": r, "p_Pa": p}
