@@ -38,6 +38,9 @@ standing:                                # chapter 5 (flatfoot.standing.Standing
                                          # data/hyperelastic_laws.csv: large deformation, static)
   load_steps: 1                          # the hyperelastic static solve's load increments to the full push
   newton_tol: 1.0e-8                     # and its Newton tolerance (residual over the load's scale)
+  articulated: false                     # the joints bonded through the soft tissue in their gaps, as the paper's
+  joint_max_gap_mm: 3.0                  # (articulated) articular faces: bone faces this close to the other bone's
+  joint_penalty_Pa_per_m: 1.0e+11        # (articulated) the joints' contact pressure per penetration
   omega: 1000.0                          # CSM ω (s⁻¹)
   body_weight_share: 1.0                 # the paper puts the whole body weight on one foot
 book:                                    # the chapters' own studies (flatfoot.config.BookParams)

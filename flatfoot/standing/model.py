@@ -44,6 +44,12 @@ class StandingParams:
     #: weight) to the full push (halved where one does not converge)
     load_steps: int = 1
     newton_tol: float = 1e-8  #: its Newton tolerance: ‖residual‖ over the load's scale
+    #: the joints of ``data/anatomy/joints.csv`` opened (:mod:`flatfoot.mesh.joints`): the bones meet in
+    #: frictionless contact across a cartilage layer (:mod:`flatfoot.fe.articulation`) instead of being bonded through
+    #: the soft tissue in their gaps; static (:mod:`flatfoot.standing.physiological`)
+    articulated: bool = False
+    joint_max_gap_mm: float = 3.0  #: articular faces: bone faces within this of the other bone's
+    joint_penalty_Pa_per_m: float = 1e11  #: the joints' contact pressure per penetration (1 MPa at 10 µm)
     p_coef: float = 0.1  #: eq. 4's coefficient (SI, see contact.py)
     area_penalty_Pa_per_m: float = 0.0  #: k_p of the area form; 0: the paper's k spread over the mean area
     omega: float = 1000.0  #: CSM ω (s⁻¹)
@@ -93,6 +99,10 @@ def build(mesh: VolumeMesh, tendons: dict[str, dict], body_weight_N: float, up: 
         raise ValueError(f"standing.soft_tissue_law = {p.soft_tissue_law!r}: the hyperelastic soft tissue has a static "
                          "equilibrium only (flatfoot.standing.physiological), no 0.1 s dynamics yet; build it with "
                          "static=True, or run the profile through flatfoot.standing.run")
+    if p.articulated and not static:
+        raise ValueError("standing.articulated = true: the articulated joints have a static equilibrium only "
+                         "(flatfoot.standing.physiological), no 0.1 s dynamics yet; build it with static=True, or run "
+                         "the profile through flatfoot.standing.run")
     mats = {n: m.scaled(stiffness=p.soft_tissue_stiffness_scale if n == "soft_tissue" else 1.0,
                         viscosity=p.damping_scale) for n, m in load_materials().items()}
     missing = sorted(set(mesh.materials) - set(mats))
@@ -297,9 +307,10 @@ def run(mesh: VolumeMesh, tendons: dict[str, dict], body_weight_N: float, axes_l
     linear model's run; :func:`flatfoot.standing.runner.run` (exported as ``flatfoot.standing.run``) also takes a
     profile with a ``soft_tissue_law``."""
     p = params or StandingParams()
-    if p.soft_tissue_law:
-        raise ValueError(f"standing.soft_tissue_law = {p.soft_tissue_law!r}: run it with flatfoot.standing.run "
-                         "(flatfoot.standing.runner), which solves the hyperelastic tissue's static equilibrium")
+    if p.soft_tissue_law or p.articulated:
+        raise ValueError(f"standing.soft_tissue_law = {p.soft_tissue_law!r}, articulated = {p.articulated}: run it "
+                         "with flatfoot.standing.run (flatfoot.standing.runner), which solves the static equilibrium "
+                         "of hyperelastic tissue or articulated joints")
     t0 = time.perf_counter()
     sm = build(mesh, tendons, body_weight_N, up, p, partial, static=static)
     if static:

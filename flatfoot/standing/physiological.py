@@ -1,4 +1,10 @@
-"""Standing with large-deformation hyperelastic soft tissue: the static equilibrium by load stepping.
+"""Standing with large-deformation hyperelastic soft tissue or articulated joints: the static equilibrium by load
+stepping.
+
+With ``standing.articulated`` the joints of ``data/anatomy/joints.csv`` are first opened in the mesh
+(:func:`flatfoot.mesh.joints.articulate`) and the body gets their frictionless contact
+(:class:`flatfoot.fe.articulation.ContactBody`); its tissue is then the linear one (:class:`LinearBody`, the
+profile's element) or the law's. The rest of this docstring is the hyperelastic case's, and holds for both.
 
 The same foot, loads and contact as :func:`flatfoot.standing.model.build` (tendon forces on their end faces, the
 shank cut held, penalty contact with a rigid ground pushed by the body weight), with the soft tissue's elements
@@ -21,9 +27,12 @@ from dataclasses import replace
 import numpy as np
 
 from flatfoot.fe import assembly, integrate, newton
+from flatfoot.fe.articulation import ContactBody, Interface, LinearBody
 from flatfoot.fe.hyperelastic import load_laws
 from flatfoot.fe.large_strain import Body
+from flatfoot.mesh import joints as joint_mesh
 from flatfoot.mesh.volume import VolumeMesh
+from flatfoot.standing import kinematics
 from flatfoot.standing import model as standing_model
 from flatfoot.standing.model import StandingModel, StandingParams
 
@@ -67,16 +76,26 @@ def heel_pad(mesh: VolumeMesh, sm: StandingModel, u: np.ndarray, normal: np.ndar
 def solve(mesh: VolumeMesh, tendons: dict[str, dict], body_weight_N: float, up: np.ndarray,
           params: StandingParams, tol_deg: float = 0.05, max_turns: int = 8, log=None):
     """The static equilibrium (module docstring). Returns (the standing model with the ground as it ended,
-    the state, the Newton results in order, the run time in s)."""
+    the state, the Newton results in order, the run time in s, the mesh solved, its opened joints)."""
     p = params
-    if not p.soft_tissue_law:
-        raise ValueError("standing.soft_tissue_law is empty: this profile's soft tissue is the linear Table I one "
-                         "(use flatfoot.standing.run); name a law of data/hyperelastic_laws.csv")
+    if not p.soft_tissue_law and not p.articulated:
+        raise ValueError("standing.soft_tissue_law is empty and articulated false: this profile is the linear bonded "
+                         "model (use flatfoot.standing.run); name a law of data/hyperelastic_laws.csv or open the "
+                         "joints")
     t0 = time.perf_counter()
-    # the linear model's loads, contact and ground; its own K is not used, so it is built of plain tets
-    sm = standing_model.build(mesh, tendons, body_weight_N, up,
+    joints = []
+    if p.articulated:
+        mesh, joints = joint_mesh.articulate(mesh, p.joint_max_gap_mm)
+    # the linear model's loads, contact and ground, and its K the body's for linear tissue (with a law its own K
+    # is not used, so it is built of plain tets)
+    linear = not p.soft_tissue_law
+    sm = standing_model.build(mesh, tendons, body_weight_N, up, replace(p, ground_rotates=False) if linear else
                               replace(p, ground_rotates=False, soft_tissue_element="tet4"), static=True)
-    body = body_of(mesh, sm, p.soft_tissue_law, p.soft_tissue_element)
+    body = LinearBody(mesh.nodes_m, sm.model.K) if linear else body_of(mesh, sm, p.soft_tissue_law,
+                                                                      p.soft_tissue_element)
+    if joints:
+        body = ContactBody(body, [Interface(j.name, j.slave_faces, j.master_faces, p.joint_penalty_Pa_per_m)
+                                  for j in joints])
     m = sm.model
     dofs = m.constraints.dofs
 
@@ -86,7 +105,7 @@ def solve(mesh: VolumeMesh, tendons: dict[str, dict], body_weight_N: float, up: 
     g = m.ground
     results = [newton.solve(problem(g), steps=p.load_steps, tol=p.newton_tol, log=log, max_step_m=MAX_STEP_M)]
     if not p.ground_rotates:
-        return _finish(sm, g, results, t0)
+        return _finish(sm, g, results, t0, mesh, joints)
     g = replace(g, rotates=True)
     q = np.r_[results[-1].q[0], 0.0, 0.0]
     for turn in range(max_turns):
@@ -105,16 +124,17 @@ def solve(mesh: VolumeMesh, tendons: dict[str, dict], body_weight_N: float, up: 
     else:
         raise newton.NotConverged(f"the rotating ground did not settle in {max_turns} turns (last rotation "
                                   f"{np.degrees(np.arctan(np.linalg.norm(tilt))):.2f}°)")
-    return _finish(sm, g, results, t0)
+    return _finish(sm, g, results, t0, mesh, joints)
 
 
-def _finish(sm: StandingModel, g, results: list, t0: float):
-    """(the model with the ground ``g``, the last result's state, the results, the time since ``t0``)."""
+def _finish(sm: StandingModel, g, results: list, t0: float, mesh: VolumeMesh, joints: list):
+    """(the model with the ground ``g``, the last result's state, the results, the time since ``t0``, the mesh
+    solved (articulated: with its joints opened) and the joints)."""
     res = results[-1]
     sm = replace(sm, model=replace(sm.model, ground=g))
     state = integrate.State(0.0, res.u, np.zeros_like(res.u), ground_z=float(res.q[0]), ground_tilt=res.q[1:],
                             contact_f=res.contact_f, reactions=res.reactions)
-    return sm, state, results, time.perf_counter() - t0
+    return sm, state, results, time.perf_counter() - t0, mesh, joints
 
 
 def run(mesh: VolumeMesh, tendons: dict[str, dict], body_weight_N: float, axes_long: np.ndarray, up: np.ndarray,
@@ -122,11 +142,14 @@ def run(mesh: VolumeMesh, tendons: dict[str, dict], body_weight_N: float, axes_l
     """One physiological standing reduced to its figures: :func:`flatfoot.standing.model.key_figures` plus the
     Newton iterations, the last relative residual, the heel pad, the run time. Returns (figures, details:
     ``sm``, ``state``, ``result`` (:func:`plantar_result`), ``newton`` (the results))."""
-    sm, state, results, t = solve(mesh, tendons, body_weight_N, up, params, log=log)
+    sm, state, results, t, solved, joints = solve(mesh, tendons, body_weight_N, up, params, log=log)
     c = standing_model.checks(sm, state)
     res = standing_model.plantar_result(sm, state, axes_long, sensor_pitch_mm)
     out = standing_model.key_figures(c, res)
-    out.update(heel_pad(mesh, sm, state.u, sm.model.ground.turned_normal(state.ground_tilt)))
+    out.update(heel_pad(solved, sm, state.u, sm.model.ground.turned_normal(state.ground_tilt)))
     out.update(newton_iterations=int(sum(r.iterations for r in results)), newton_residual_rel=results[-1].residual_rel,
                load_steps=int(results[0].load_steps), run_time_s=t)
-    return out, {"sm": sm, "state": state, "result": res, "newton": results, "checks": c}
+    if params.articulated:
+        out.update(kinematics.figures(solved, state.u, up), n_articulations=len(joints))
+    return out, {"sm": sm, "state": state, "result": res, "newton": results, "checks": c, "mesh": solved,
+                 "joints": joints}
