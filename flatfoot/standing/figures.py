@@ -157,3 +157,25 @@ def peer_comparison(f_ours_N: np.ndarray, f_peer_N: np.ndarray, u_ours_m: np.nda
         fig.suptitle(title, fontsize=9)
     fig.tight_layout()
     return atomic.write_figure(fig, path, bbox_inches="tight")
+
+
+def articulated(joint_forces_N: dict[str, float], rotations_deg: dict[str, tuple[float, float]], path: str | Path,
+                title: str | None = None) -> Path:
+    """Left: each opened joint's contact force (N); right: the reported joints' rotations under load, bonded
+    against articulated (``rotations_deg``: joint → (bonded, articulated), deg)."""
+    fig, (a, b) = plt.subplots(1, 2, figsize=(12, 3.8), dpi=130)
+    names = list(joint_forces_N)
+    a.barh(names, [joint_forces_N[n] for n in names])
+    a.set_xlabel("contact force across the joint (N)")
+    a.tick_params(axis="y", labelsize=6)
+    keys = list(rotations_deg)
+    x = np.arange(len(keys))
+    b.bar(x - 0.2, [rotations_deg[k][0] for k in keys], 0.4, label="bonded")
+    b.bar(x + 0.2, [rotations_deg[k][1] for k in keys], 0.4, label="articulated")
+    b.set_xticks(x, keys, rotation=20, fontsize=8)
+    b.set_ylabel("rotation under load (°)")
+    b.legend(fontsize=8)
+    if title:
+        fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    return atomic.write_figure(fig, path, bbox_inches="tight")

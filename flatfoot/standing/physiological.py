@@ -22,7 +22,7 @@ SI inside; pressures in kPa, lengths in mm at the boundary.
 from __future__ import annotations
 
 import time
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -75,8 +75,7 @@ def heel_pad(mesh: VolumeMesh, sm: StandingModel, u: np.ndarray, normal: np.ndar
 
 def solve(mesh: VolumeMesh, tendons: dict[str, dict], body_weight_N: float, up: np.ndarray,
           params: StandingParams, tol_deg: float = 0.05, max_turns: int = 8, log=None):
-    """The static equilibrium (module docstring). Returns (the standing model with the ground as it ended,
-    the state, the Newton results in order, the run time in s, the mesh solved, its opened joints)."""
+    """The static equilibrium (module docstring), as a :class:`Solved`."""
     p = params
     if not p.soft_tissue_law and not p.articulated:
         raise ValueError("standing.soft_tissue_law is empty and articulated false: this profile is the linear bonded "
@@ -105,7 +104,7 @@ def solve(mesh: VolumeMesh, tendons: dict[str, dict], body_weight_N: float, up: 
     g = m.ground
     results = [newton.solve(problem(g), steps=p.load_steps, tol=p.newton_tol, log=log, max_step_m=MAX_STEP_M)]
     if not p.ground_rotates:
-        return _finish(sm, g, results, t0, mesh, joints)
+        return _finish(sm, g, results, t0, mesh, joints, body)
     g = replace(g, rotates=True)
     q = np.r_[results[-1].q[0], 0.0, 0.0]
     for turn in range(max_turns):
@@ -124,17 +123,34 @@ def solve(mesh: VolumeMesh, tendons: dict[str, dict], body_weight_N: float, up: 
     else:
         raise newton.NotConverged(f"the rotating ground did not settle in {max_turns} turns (last rotation "
                                   f"{np.degrees(np.arctan(np.linalg.norm(tilt))):.2f}°)")
-    return _finish(sm, g, results, t0, mesh, joints)
+    return _finish(sm, g, results, t0, mesh, joints, body)
 
 
-def _finish(sm: StandingModel, g, results: list, t0: float, mesh: VolumeMesh, joints: list):
-    """(the model with the ground ``g``, the last result's state, the results, the time since ``t0``, the mesh
-    solved (articulated: with its joints opened) and the joints)."""
+@dataclass
+class Solved:
+    """A static Newton standing: the model with the ground as it ended, the state, the Newton results in order,
+    the run time, the mesh solved (articulated: with its joints opened), the joints and the body."""
+    sm: StandingModel
+    state: integrate.State
+    results: list
+    run_time_s: float
+    mesh: VolumeMesh
+    joints: list
+    body: object
+
+    def joint_forces_N(self) -> dict[str, float]:
+        """Each opened joint's total contact force (N)."""
+        if not self.joints:
+            return {}
+        return {k: float(v.sum()) for k, v in self.body.forces(self.state.u).items()}
+
+
+def _finish(sm: StandingModel, g, results: list, t0: float, mesh: VolumeMesh, joints: list, body) -> Solved:
     res = results[-1]
     sm = replace(sm, model=replace(sm.model, ground=g))
     state = integrate.State(0.0, res.u, np.zeros_like(res.u), ground_z=float(res.q[0]), ground_tilt=res.q[1:],
                             contact_f=res.contact_f, reactions=res.reactions)
-    return sm, state, results, time.perf_counter() - t0, mesh, joints
+    return Solved(sm, state, results, time.perf_counter() - t0, mesh, joints, body)
 
 
 def run(mesh: VolumeMesh, tendons: dict[str, dict], body_weight_N: float, axes_long: np.ndarray, up: np.ndarray,
@@ -142,14 +158,14 @@ def run(mesh: VolumeMesh, tendons: dict[str, dict], body_weight_N: float, axes_l
     """One physiological standing reduced to its figures: :func:`flatfoot.standing.model.key_figures` plus the
     Newton iterations, the last relative residual, the heel pad, the run time. Returns (figures, details:
     ``sm``, ``state``, ``result`` (:func:`plantar_result`), ``newton`` (the results))."""
-    sm, state, results, t, solved, joints = solve(mesh, tendons, body_weight_N, up, params, log=log)
+    sol = solve(mesh, tendons, body_weight_N, up, params, log=log)
+    sm, state, results = sol.sm, sol.state, sol.results
     c = standing_model.checks(sm, state)
     res = standing_model.plantar_result(sm, state, axes_long, sensor_pitch_mm)
     out = standing_model.key_figures(c, res)
-    out.update(heel_pad(solved, sm, state.u, sm.model.ground.turned_normal(state.ground_tilt)))
+    out.update(heel_pad(sol.mesh, sm, state.u, sm.model.ground.turned_normal(state.ground_tilt)))
     out.update(newton_iterations=int(sum(r.iterations for r in results)), newton_residual_rel=results[-1].residual_rel,
-               load_steps=int(results[0].load_steps), run_time_s=t)
+               load_steps=int(results[0].load_steps), run_time_s=sol.run_time_s)
     if params.articulated:
-        out.update(kinematics.figures(solved, state.u, up), n_articulations=len(joints))
-    return out, {"sm": sm, "state": state, "result": res, "newton": results, "checks": c, "mesh": solved,
-                 "joints": joints}
+        out.update(kinematics.figures(sol.mesh, state.u, up), n_articulations=len(sol.joints))
+    return out, {"sm": sm, "state": state, "result": res, "newton": results, "checks": c, "solved": sol}

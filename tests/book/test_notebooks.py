@@ -38,7 +38,9 @@ SUMMARY_KEYS = {
                              "forefoot_share_pct", "arch_index", "sensor_peak_pressure_kPa", "sensor_force_error_pct",
                              "settled", "run_time_s", "febio_file", "febio_roundtrip_K_rel_diff", "peer_solver",
                              "peer_displacement_max_rel_diff", "peer_contact_force_rel_diff",
-                             "peer_peak_pressure_rel_diff"},
+                             "peer_peak_pressure_rel_diff", "articulated_subtalar_rotation_deg",
+                             "articulated_talonavicular_rotation_deg", "articulated_navicular_drop_mm",
+                             "articulated_force_balance_error_pct", "articulated_run_time_s", "n_articulations"},
     "06_validation": {
         "peak_pressure_kPa", "peak_pressure_kPa_band_low", "peak_pressure_kPa_band_high", "contact_area_cm2",
         "contact_area_cm2_band_low", "rearfoot_share_pct", "midfoot_share_pct", "forefoot_share_pct", "arch_index",
@@ -55,7 +57,8 @@ SUMMARY_KEYS = {
                           "hertz_radius_rel_error", "hertz_peak_rel_error", "locking_benchmark_rel_error",
                           "locking_benchmark_rel_error_linear_tet", "tilted_block_pressure_spread",
                           "block_force_balance_error_pct", "assembly_s", "factorisation_s", "solve_step_s", "solver",
-                          "hyperelastic_vs_felupe_max_rel_diff", "large_strain_patch_test_max_error"},
+                          "hyperelastic_vs_felupe_max_rel_diff", "large_strain_patch_test_max_error",
+                          "two_block_contact_pressure_rel_error", "deformable_hertz_rel_error"},
 }
 #: The keys of the converged profile beside this one (issue 32), where the chapter ran it (book.converged_profile)
 CONVERGED_KEYS = {
@@ -131,6 +134,8 @@ def test_notebooks_run_on_ci_profile(patient, patient_id, tmp_path):
     assert fe["hertz_radius_rel_error"] < 0.05 and fe["hertz_peak_rel_error"] < 0.05  # issue 32: contact vs Hertz
     # issue 33: the hyperelastic solid against FElupe (the issue asks 1 %; the same discretisation gives far less)
     assert fe["hyperelastic_vs_felupe_max_rel_diff"] < 1e-6 and fe["large_strain_patch_test_max_error"] < 1e-9
+    # issue 34: deformable contact against the uniform pressure and Hertz (the issue asks 5 %)
+    assert fe["two_block_contact_pressure_rel_error"] < 0.02 and fe["deformable_hertz_rel_error"] < 0.05
     vm = summary(patient_id, "03_volume_mesh")  # the ci profile's checks of the mesh (sizes are the paper's)
     assert vm["n_inverted_tets"] == 0 and vm["n_degenerate_tets"] == 0 and vm["n_duplicate_nodes"] == 0
     assert vm["max_region_components"] == 1
@@ -150,6 +155,10 @@ def test_notebooks_run_on_ci_profile(patient, patient_id, tmp_path):
     assert (run_dir / st["febio_file"]).is_file() and st["febio_roundtrip_K_rel_diff"] <= 1e-12
     assert st["peer_solver"] == "FElupe" and st["peer_displacement_max_rel_diff"] < 1e-8
     assert st["peer_contact_force_rel_diff"] < 1e-8 and st["peer_peak_pressure_rel_diff"] < 1e-8
+    # issue 34: the articulated foot balances, with the joints of data/anatomy/joints.csv opened (the phantom's
+    # boxy bones face each other across one joint's gap only)
+    assert st["articulated_force_balance_error_pct"] <= 0.5
+    assert st["n_articulations"] >= (15 if patient_id != "phantom" else 1)
     cli = subprocess.run([sys.executable, "-m", "flatfoot.cli", "export-febio", str(run_dir), "-o",
                           str(tmp_path / "cli.feb")], capture_output=True, text=True)
     assert cli.returncode == 0, cli.stderr

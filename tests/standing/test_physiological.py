@@ -42,7 +42,7 @@ def test_at_a_small_load_the_paper_moduli_in_large_deformation_give_the_linear_a
     mesh, tendons = block_foot
     small = {"pull": {**tendons["pull"], "force_N": 0.06}}
     params = standing.StandingParams(soft_tissue_law="paper_neo_hooke", **AREA)
-    sm, state, *_ = physiological.solve(mesh, small, 0.4, UP, params)
+    state = physiological.solve(mesh, small, 0.4, UP, params).state
     lin = standing.build(mesh, small, 0.4, UP, dataclasses.replace(params, soft_tissue_law=""), static=True)
     ref = integrate.static_equilibrium(lin.model)
     assert np.abs(state.u - ref.u).max() < 1e-3 * np.abs(ref.u).max()
