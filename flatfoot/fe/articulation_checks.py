@@ -8,12 +8,15 @@
   tried first: at a stiff penalty the penetration (0.07 µm) is far below the facets' sagitta (h²/8R ≈ 1.6 µm for
   0.5 mm facets), the contact then runs over facet edges and vertices, and Newton stalls; a flat master face
   has no such roughness.
+- :func:`hinge`: two bones joined by one ligament and meeting at a contact pivot, turned by a couple: the rotation
+  the lever arm predicts.
 SI units.
 """
 
 from __future__ import annotations
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from flatfoot.fe import assembly, hertz, newton
 from flatfoot.fe.articulation import ContactBody, Interface, LinearBody
@@ -135,3 +138,72 @@ def hertz_on_block(case: hertz.HertzCase = hertz.HertzCase(), h_pole_m: float = 
             "peak_rel_error": abs(p0_fe - p0_h) / p0_h, "approach_force_rel_error": abs(force - case.force_N) /
             case.force_N, "newton_iterations": res.iterations, "n_nodes": int(len(nodes)),
             "n_tets": int(len(tets)), "n_contact_nodes": int((f > 0).sum()), "r_m": r, "p_Pa": p}
+
+
+def _merge(nodes: np.ndarray, tets: np.ndarray, pairs: list[tuple[np.ndarray, np.ndarray]]) -> np.ndarray:
+    """``tets`` with the nodes of each pair (ids a, ids b) that coincide merged into a's (bonded faces)."""
+    keep = np.arange(len(nodes))
+    for a, b in pairs:
+        d, j = cKDTree(nodes[a]).query(nodes[b])
+        on = d < 1e-12
+        keep[b[on]] = a[j[on]]
+    return keep[tets]
+
+
+def hinge(E_ligament_Pa: float = 2.6e8, moment_Nm: float = 0.05, gap_m: float = 2e-3, k_p_Pa_per_m: float = 1e13,
+          level: int = 1) -> dict:
+    """Two bones and one ligament: a hinge. Bone A ([−10, 0] × [0, 10] × [0, 10] mm) is held; bone B lies
+    ``gap_m`` beyond it; a pad of bone on A's face, 1 mm tall at the bottom, meets B's face in contact (the
+    pivot), and a ligament block (2 mm long, 10 × 1 mm², ν = 0, bonded to both bones) joins their tops at
+    z = 9–10 mm. A couple of ``moment_Nm`` turns B about y, closing the pivot and stretching the ligament.
+    Bones and pad are nearly rigid (E = 1e12 Pa; at bone's 7.3 GPa the bones' own deformation turns B 19 % further),
+    so B turns rigidly by θ about the contact force's centre z_c and the ligament strains by θ (z − z_c) / L: the
+    moment it carries is E w θ ((z₁ − z_c)³ − (z₀ − z_c)³) / (3 L), which gives the lever arm's prediction
+    θ = 3 M L / (E w ((z₁ − z_c)³ − (z₀ − z_c)³)). Returns θ from the FE (fitted to B's nodes) against it."""
+    mm = 1e-3
+    g = gap_m
+    A = box_mesh((10 * mm, 10 * mm, 10 * mm), (10, 10, 10))
+    B = box_mesh((10 * mm, 10 * mm, 10 * mm), (10, 10, 10))
+    pad = box_mesh((g, 10 * mm, 1 * mm), (2, 10, 1))  # on the bones' 1 mm grid: its face conforms to A's
+    lig = box_mesh((g, 10 * mm, 1 * mm), (2, 10, 1))
+    parts = [(A.nodes - [10 * mm, 0, 0], A.tets), (B.nodes + [g, 0, 0], B.tets), (pad.nodes, pad.tets),
+             (lig.nodes + [0, 0, 9 * mm], lig.tets)]
+    offsets = np.cumsum([0] + [len(n) for n, _ in parts])
+    nodes = np.vstack([n for n, _ in parts])
+    ids = [np.arange(offsets[k], offsets[k + 1]) for k in range(4)]
+    tets = np.vstack([t + offsets[k] for k, (_, t) in enumerate(parts)])
+    part = np.repeat(np.arange(4), [len(t) for _, t in parts])
+    tets = _merge(nodes, tets, [(ids[0], ids[2]), (ids[0], ids[3]), (ids[1], ids[3])])  # pad on A, ligament on both
+    used = np.unique(tets)
+    E = np.where(part == 3, E_ligament_Pa, 1e12)  # bones and pad nearly rigid: the hinge, not the bones, turns
+    nu = np.where(part == 3, 0.0, 0.3)
+    K = assembly.stiffness(nodes, tets, E * nu / ((1 + nu) * (1 - 2 * nu)), E / (2 * (1 + nu)))
+    pad_face = faces_on(pad, np.isclose(pad.nodes[:, 0], g)) + offsets[2]
+    b_face = faces_on(B, np.isclose(B.nodes[:, 0], 0.0) & (B.nodes[:, 2] < 1.5 * mm)) + offsets[1]
+    master = _outward(nodes, b_face, np.array([-1.0, 0, 0]))
+    itf = Interface("pivot", pad_face, master, k_p_Pa_per_m, level=level)
+    held = np.intersect1d(ids[0], used)
+    # the couple: −F (z) on B's far face, +F on its plane 5 mm nearer: M = F · 5 mm about y
+    xB = nodes[ids[1], 0]
+    far, near = ids[1][np.isclose(xB, g + 10 * mm)], ids[1][np.isclose(xB, g + 5 * mm)]
+    F = moment_Nm / (5 * mm)
+    f = np.zeros((len(nodes), 3))
+    f[far, 2] -= F / len(far)
+    f[near, 2] += F / len(near)
+    fixed = np.r_[(3 * held[:, None] + np.arange(3)).ravel(),
+                  (3 * np.setdiff1d(np.arange(len(nodes)), used)[:, None] + np.arange(3)).ravel()]
+    body = ContactBody(LinearBody(nodes, K), [itf])
+    res = newton.solve(newton.StaticProblem(body, f.ravel(), fixed), steps=1, tol=1e-9)
+    U = res.u.reshape(-1, 3)
+    bnodes = np.intersect1d(ids[1], used)
+    d = nodes[bnodes] - nodes[bnodes].mean(axis=0)
+    Uc = U[bnodes] - U[bnodes].mean(axis=0)
+    theta = np.linalg.solve((d ** 2).sum() * np.eye(3) - d.T @ d, np.cross(d, Uc).sum(axis=0))
+    fc = body.forces(res.u)["pivot"]
+    z_c = float(fc @ nodes[itf.slave, 2] / fc.sum())
+    z0, z1 = 9 * mm, 10 * mm
+    predicted = 3 * moment_Nm * g / (E_ligament_Pa * 10 * mm * ((z1 - z_c) ** 3 - (z0 - z_c) ** 3))
+    return {"theta_rad": float(abs(theta[1])), "theta_predicted_rad": float(predicted),
+            "rotation_rel_error": float(abs(abs(theta[1]) - predicted) / predicted), "pivot_height_mm": z_c / mm,
+            "pivot_force_N": float(fc.sum()), "off_axis_rotation_rad": float(np.hypot(theta[0], theta[2])),
+            "newton_iterations": res.iterations}

@@ -58,7 +58,8 @@ SUMMARY_KEYS = {
                           "locking_benchmark_rel_error_linear_tet", "tilted_block_pressure_spread",
                           "block_force_balance_error_pct", "assembly_s", "factorisation_s", "solve_step_s", "solver",
                           "hyperelastic_vs_felupe_max_rel_diff", "large_strain_patch_test_max_error",
-                          "two_block_contact_pressure_rel_error", "deformable_hertz_rel_error"},
+                          "two_block_contact_pressure_rel_error", "deformable_hertz_rel_error",
+                          "hinge_rotation_rel_error"},
 }
 #: The keys of the converged profile beside this one (issue 32), where the chapter ran it (book.converged_profile)
 CONVERGED_KEYS = {
@@ -136,6 +137,7 @@ def test_notebooks_run_on_ci_profile(patient, patient_id, tmp_path):
     assert fe["hyperelastic_vs_felupe_max_rel_diff"] < 1e-6 and fe["large_strain_patch_test_max_error"] < 1e-9
     # issue 34: deformable contact against the uniform pressure and Hertz (the issue asks 5 %)
     assert fe["two_block_contact_pressure_rel_error"] < 0.02 and fe["deformable_hertz_rel_error"] < 0.05
+    assert fe["hinge_rotation_rel_error"] < 0.05
     vm = summary(patient_id, "03_volume_mesh")  # the ci profile's checks of the mesh (sizes are the paper's)
     assert vm["n_inverted_tets"] == 0 and vm["n_degenerate_tets"] == 0 and vm["n_duplicate_nodes"] == 0
     assert vm["max_region_components"] == 1

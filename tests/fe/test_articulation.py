@@ -81,6 +81,14 @@ def test_a_sphere_on_a_deformable_block_meets_hertz_within_five_percent():
     assert r["n_contact_nodes"] > 20
 
 
+def test_a_hinge_of_two_bones_and_a_ligament_turns_as_its_lever_arm_predicts():
+    r = checks.hinge()
+    assert r["rotation_rel_error"] < 0.05, r  # 2.7 % measured
+    assert 0 < r["pivot_height_mm"] < 1.0 and r["off_axis_rotation_rad"] < 0.05 * r["theta_rad"]
+    # no net force but the couple: the pivot pushes as hard as the ligament pulls, M / lever
+    assert r["pivot_force_N"] == pytest.approx(0.05 / ((9.5 - r["pivot_height_mm"]) * 1e-3), rel=0.02)
+
+
 @pytest.fixture(scope="module")
 def two_bones():
     """Two bone blocks 2 mm apart inside a soft-tissue box, the 'talus' and the 'navicular'."""
