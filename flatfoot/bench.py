@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from flatfoot import bench_hyperelastic, config, pipeline, reproducibility, standing
+from flatfoot import bench_articulated, bench_hyperelastic, config, pipeline, reproducibility, standing
 from flatfoot.fe import (
     assembly,
     constraints,
@@ -259,6 +259,8 @@ def main(profile: str = "paper", sizes: tuple[str, ...] = ("paper", "10x")) -> i
     if profile == "paper":
         print("… the large-deformation solver: physiological standing, and beside FElupe", file=sys.stderr, flush=True)
         rows += bench_hyperelastic.rows()
+        print("… the articulated foot", file=sys.stderr, flush=True)
+        rows += bench_articulated.rows()
     rows += book_rows(profile)
     rows.append(("this process: peak RSS (GB)", f"{_peak_rss_gb():.2f}", ""))
     width = max(len(r[0]) for r in rows)
