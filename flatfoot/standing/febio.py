@@ -67,6 +67,9 @@ def refusals(sm: StandingModel, params: StandingParams) -> list[str]:
             out.append(f"standing.soft_tissue_law = {params.soft_tissue_law!r}: FEBio's uncoupled laws take "
                        "U = k/2 (ln J)²; this law's volumetric part is quadratic, κ/2 (J − 1)² "
                        "(data/hyperelastic_laws.csv); choose a law with volumetric 'log'")
+    if params.articulated:
+        out.append("standing.articulated = true: the file does not yet hold the opened joints' contact (FEBio's "
+                   "sliding-elastic pairs could); export the bonded model (articulated: false)")
     if sm.model.linear is not None:
         out.append("the model has general linear constraints (Aᵀu = u_c): the file holds fixed nodes only")
     if sm.model.contact is None or sm.model.ground is None:

@@ -81,7 +81,8 @@ def test_a_model_febio_cannot_hold_is_refused_by_name_and_leaves_no_file(block_f
     mesh, tendons = block_foot
     for params, expected in ((standing.StandingParams(soft_tissue_element="nodal_pressure_tet4"), "nodal_pressure"),
                              (standing.StandingParams(ground_rotates=True), "ground_rotates"),
-                             (standing.StandingParams(soft_tissue_law="paper_neo_hooke"), "quadratic")):
+                             (standing.StandingParams(soft_tissue_law="paper_neo_hooke"), "quadratic"),
+                             (standing.StandingParams(articulated=True), "articulated")):
         sm = standing.build(mesh, tendons, 40.0, np.array([0, 0, 1.0]), params, static=True)
         path = tmp_path / "refused.feb"
         with pytest.raises(febio.FebioExportError, match=expected) as err:
