@@ -126,7 +126,8 @@ def solve_linear_plane(points_m: np.ndarray, tets: np.ndarray, E_Pa: np.ndarray,
 
     FElupe's plane moves where it is told, so the push is found by solving for the plane's advance d along the
     normal: FElupe's Newton–Raphson solves the foot at each d, and d moves until the contact force F(d) is within
-    ``rtol`` of the push, from d = 0 (the plane touching at rest) and ``guess_m``. F is piecewise linear, increasing
+    ``rtol`` of the push, from ``guess_m`` (and d = 0, the plane touching at rest, if the guess is not already
+    there). F is piecewise linear, increasing
     and convex in d (each node that touches adds stiffness), so a secant through two points above the push lands
     above it again and converges from above, exactly once both lie on the last linear piece; points above are
     first found by extrapolating from below and by halving the bracket.
@@ -168,7 +169,9 @@ def solve_linear_plane(points_m: np.ndarray, tets: np.ndarray, E_Pa: np.ndarray,
                 f"({res.iterations} Newton iterations)")
         return float(f[3 * n:3 * n + 3] @ normal)  # the foot's push on the plane's centre point
 
-    tried = [(0.0, force(0.0)), (guess_m, force(guess_m))]  # the tendons alone may press the sole on the plane
+    tried = [(guess_m, force(guess_m))]
+    if abs(tried[0][1] - push_N) > rtol * push_N:  # the tendons alone may already press the sole on the plane
+        tried.insert(0, (0.0, force(0.0)))
     for _ in range(max_solves):
         if abs(tried[-1][1] - push_N) <= rtol * push_N:
             break

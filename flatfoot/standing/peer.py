@@ -18,9 +18,11 @@ from flatfoot.interfaces import felupe
 from flatfoot.standing.febio_read import Rebuilt
 
 
-def solve(rb: Rebuilt, log=None) -> dict:
+def solve(rb: Rebuilt, log=None, guess_m: float | None = None) -> dict:
     """FElupe's static standing of the rebuilt model (its ground translating, one penalty for every candidate:
-    FElupe's rigid plane takes one)."""
+    FElupe's rigid plane takes one). ``guess_m``: where FElupe first puts its plane (its advance from touching,
+    m), e.g. our solve's; FElupe moves it on unless its own contact force there is the push (default: the advance
+    of a rigid foot on every candidate, a lower bound)."""
     m = rb.model
     k = np.unique(m.contact.k_N_per_m)
     if len(k) != 1:
@@ -32,7 +34,7 @@ def solve(rb: Rebuilt, log=None) -> dict:
     lowest = float((m.nodes[m.contact.nodes] @ g.normal).min())
     plane_point = g.pivot_m + (lowest - g.pivot_m @ g.normal) * g.normal  # the plane at rest: touching
     held = m.constraints.dofs[::3] // 3
-    guess = g.force_N / (k[0] * len(m.contact.nodes))  # a rigid foot on every candidate: a lower bound
+    guess = g.force_N / (k[0] * len(m.contact.nodes)) if guess_m is None else guess_m
     return felupe.solve_linear_plane(m.nodes, rb.tets, rb.E_Pa, rb.nu, held, m.f_ext.reshape(-1, 3),
                                      m.contact.nodes, float(k[0]), g.normal, plane_point, g.force_N, guess, log=log)
 

@@ -112,12 +112,16 @@ def test_notebooks_run_on_ci_profile(patient, patient_id, tmp_path):
     # chapter 2 places too few structures for an operation to say anything, so it runs no surgery only
     # and the converged profile beside the ci one (ci_converged) on the phantom only: the suite's time (the
     # physiological one, 8 min on the phantom at ci size, is not run here: tests/standing/test_physiological.py)
+    # chapter 4 (the FE verification, on reference meshes: the patient only names its folder) runs on the phantom
+    # only, which also checks the deformable contact against Hertz (issue 34; the suite's time)
+    chapters = NOTEBOOKS if patient_id == "phantom" else [nb for nb in NOTEBOOKS if nb != "04_fe_formulation"]
     extra = [] if patient_id == "phantom" else [
-        "NB_ARGS=-y '{profile_overrides: {book: {surgery_variants: [none], converged_profile: \"\"}}}'"]
+        "NB_ARGS=-y '{profile_overrides: {book: {surgery_variants: [none], converged_profile: \"\"}}}'",
+        "NOTEBOOKS=" + " ".join(f"notebooks/{nb}.ipynb" for nb in chapters)]
     run = make("execute", "PROFILE=ci", f"PATIENT={patient}", *extra)
     assert run.returncode == 0, run.stdout[-3000:] + run.stderr[-3000:]
     assert "Passed unknown parameter" not in run.stdout + run.stderr  # papermill passes only what a cell declares
-    for nb in NOTEBOOKS:
+    for nb in chapters:
         got = summary(patient_id, nb)
         assert SUMMARY_KEYS[nb] <= set(got), f"{nb}: missing {SUMMARY_KEYS[nb] - set(got)}"
         executed = paths.ROOT / "build" / "executed" / "ci" / Path(patient).name / f"{nb}.ipynb"
@@ -126,18 +130,19 @@ def test_notebooks_run_on_ci_profile(patient, patient_id, tmp_path):
         assert str(paths.ROOT) not in copied.read_text(), f"{nb}: the page shows this machine's folders"
         if patient_id == "phantom" and nb in CONVERGED_KEYS:
             assert CONVERGED_KEYS[nb] <= set(got), f"{nb}: missing {CONVERGED_KEYS[nb] - set(got)}"
-    fe = summary(patient_id, "04_fe_formulation")
-    assert fe["locking_benchmark_rel_error"] < 0.01 < 0.15 < fe["locking_benchmark_rel_error_linear_tet"]
-    assert fe["tilted_block_pressure_spread"] < 0.02
-    assert fe["K_vs_skfem_rel_diff"] < 1e-12 and fe["patch_test_max_error"] < 1e-15 and fe["bar_rel_error"] < 1e-10
-    assert fe["csm_decay_max_deviation"] < 2e-3 and fe["block_force_balance_error_pct"] < 0.5
-    assert fe["solver"].startswith(("pardiso", "cholmod", "superlu"))
-    assert fe["hertz_radius_rel_error"] < 0.05 and fe["hertz_peak_rel_error"] < 0.05  # issue 32: contact vs Hertz
-    # issue 33: the hyperelastic solid against FElupe (the issue asks 1 %; the same discretisation gives far less)
-    assert fe["hyperelastic_vs_felupe_max_rel_diff"] < 1e-6 and fe["large_strain_patch_test_max_error"] < 1e-9
-    # issue 34: deformable contact against the uniform pressure and Hertz (the issue asks 5 %)
-    assert fe["two_block_contact_pressure_rel_error"] < 0.02 and fe["deformable_hertz_rel_error"] < 0.05
-    assert fe["hinge_rotation_rel_error"] < 0.05
+    if patient_id == "phantom":  # chapter 4 ran on the phantom only (above)
+        fe = summary(patient_id, "04_fe_formulation")
+        assert fe["locking_benchmark_rel_error"] < 0.01 < 0.15 < fe["locking_benchmark_rel_error_linear_tet"]
+        assert fe["tilted_block_pressure_spread"] < 0.02
+        assert fe["K_vs_skfem_rel_diff"] < 1e-12 and fe["patch_test_max_error"] < 1e-15 and fe["bar_rel_error"] < 1e-10
+        assert fe["csm_decay_max_deviation"] < 2e-3 and fe["block_force_balance_error_pct"] < 0.5
+        assert fe["solver"].startswith(("pardiso", "cholmod", "superlu"))
+        assert fe["hertz_radius_rel_error"] < 0.05 and fe["hertz_peak_rel_error"] < 0.05  # issue 32: contact vs Hertz
+        # issue 33: the hyperelastic solid against FElupe (the issue asks 1 %; the same discretisation gives far less)
+        assert fe["hyperelastic_vs_felupe_max_rel_diff"] < 1e-6 and fe["large_strain_patch_test_max_error"] < 1e-9
+        # issue 34: deformable contact against the uniform pressure and Hertz (the issue asks 5 %)
+        assert fe["two_block_contact_pressure_rel_error"] < 0.02 and fe["deformable_hertz_rel_error"] < 0.05
+        assert fe["hinge_rotation_rel_error"] < 0.05
     vm = summary(patient_id, "03_volume_mesh")  # the ci profile's checks of the mesh (sizes are the paper's)
     assert vm["n_inverted_tets"] == 0 and vm["n_degenerate_tets"] == 0 and vm["n_duplicate_nodes"] == 0
     assert vm["max_region_components"] == 1

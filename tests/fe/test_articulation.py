@@ -75,12 +75,6 @@ def test_a_uniform_pressure_crosses_non_matching_meshes_within_one_percent():
     assert fine["top_uz_m"] == pytest.approx(-2 * 1e4 * 0.005 / 1e6, rel=0.01)
 
 
-def test_a_sphere_on_a_deformable_block_meets_hertz_within_five_percent():
-    r = checks.hertz_on_block(h_pole_m=7e-4, zones=((1.5, 0.5), (4.0, 1.2)), block_cells=(20, 10))
-    assert r["radius_rel_error"] < 0.05 and r["peak_rel_error"] < 0.05, r
-    assert r["n_contact_nodes"] > 20
-
-
 def test_a_hinge_of_two_bones_and_a_ligament_turns_as_its_lever_arm_predicts():
     r = checks.hinge()
     assert r["rotation_rel_error"] < 0.05, r  # 2.7 % measured

@@ -27,7 +27,10 @@ def mats():
 
 
 def test_material_table_gives_the_papers_lame_constants(mats):
-    assert set(mats) == {"bone", "ligament", "tendon", "fascia", "soft_tissue"}
+    assert set(mats) == {"bone", "ligament", "tendon", "fascia", "soft_tissue", "cartilage"}
+    # issue 34's cartilage (Cheung et al. 2005: E = 1 MPa, ν = 0.4): λ = 1.43 MPa, μ = 0.357 MPa
+    assert mats["cartilage"].lam == pytest.approx(1.4286e6, rel=1e-3) and mats["cartilage"].mu == pytest.approx(
+        0.35714e6, rel=1e-3)
     st = mats["soft_tissue"]
     # literature.md §1.6 / §1.3: soft tissue λ = 40.9 MPa, μ = 0.836 MPa; viscous λ = 1644, μ = 33.6 Pa·s
     assert st.lam == pytest.approx(40.94e6, rel=1e-3) and st.mu == pytest.approx(0.8356e6, rel=1e-3)
