@@ -20,14 +20,10 @@ from scipy.spatial import cKDTree
 
 from flatfoot.fe import assembly, hertz, newton
 from flatfoot.fe.articulation import ContactBody, Interface, LinearBody
+from flatfoot.fe.materials import lame
 from flatfoot.fe.reference_meshes import box_mesh, faces_on
-
-
-def _tributary(nodes: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """A third of each triangle's area to each of its nodes (n,) (m²)."""
-    a, b, c = (nodes[faces[:, i]] for i in range(3))
-    area = 0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1)
-    return np.bincount(faces.ravel(), weights=np.repeat(area / 3, 3), minlength=len(nodes))
+from flatfoot.fe.verification import face_areas
+from flatfoot.geometry.rigid import small_rigid_motion
 
 
 def _outward(nodes: np.ndarray, faces: np.ndarray, direction: np.ndarray) -> np.ndarray:
@@ -50,7 +46,7 @@ def two_blocks(L: float = 0.01, H: float = 0.005, cells_lower: int = 5, cells_up
     nodes = np.vstack([lo.nodes - [0, 0, H], up.nodes])
     n_lo = len(lo.nodes)
     tets = np.vstack([lo.tets, up.tets + n_lo])
-    lam, mu = E_Pa * nu / ((1 + nu) * (1 - 2 * nu)), E_Pa / (2 * (1 + nu))
+    lam, mu = lame(E_Pa, nu)
     K = assembly.stiffness(nodes, tets, np.full(len(tets), lam), np.full(len(tets), mu))
     top_lo = np.isclose(nodes[:, 2], 0.0) & (np.arange(len(nodes)) < n_lo)
     bottom_up = np.isclose(nodes[:, 2], 0.0) & (np.arange(len(nodes)) >= n_lo)
@@ -58,11 +54,11 @@ def two_blocks(L: float = 0.01, H: float = 0.005, cells_lower: int = 5, cells_up
     slave_faces = faces_on(up, bottom_up[n_lo:]) + n_lo
     itf = Interface("blocks", slave_faces, master, k_p_Pa_per_m, level=level)
     slave = itf.slave
-    area = _tributary(nodes, slave_faces)[slave]
+    area = face_areas(nodes, slave_faces)[slave]
     top = np.flatnonzero(np.isclose(nodes[:, 2], H) & ~top_lo)
     f_ext = np.zeros((len(nodes), 3))
     top_faces = faces_on(up, np.isclose(up.nodes[:, 2], H)) + n_lo
-    f_ext[:, 2] = -p_Pa * _tributary(nodes, top_faces)
+    f_ext[:, 2] = -p_Pa * face_areas(nodes, top_faces)
     # rollers: the lower block's bottom in z, both blocks' x = 0 and y = 0 sides in x and y (symmetry planes)
     fixed = np.r_[3 * np.flatnonzero(np.isclose(nodes[:, 2], -H)) + 2, 3 * np.flatnonzero(np.isclose(nodes[:, 0], 0)),
                   3 * np.flatnonzero(np.isclose(nodes[:, 1], 0)) + 1]
@@ -104,15 +100,14 @@ def hertz_on_block(case: hertz.HertzCase = hertz.HertzCase(), h_pole_m: float = 
     blk = graded_block(R, R / 2, block_cells)
     n1 = len(V)
     nodes, tets = np.vstack([V, blk.nodes]), np.vstack([T, blk.tets + n1])
-    lam = case.E_Pa * case.nu / ((1 + case.nu) * (1 - 2 * case.nu))
-    mu = case.E_Pa / (2 * (1 + case.nu))
+    lam, mu = lame(case.E_Pa, case.nu)
     K = assembly.stiffness(nodes, tets, np.full(len(tets), lam), np.full(len(tets), mu))
     near = (V[F][:, :, 2] < 0.3 * R).all(axis=1)
     top = np.isclose(blk.nodes[:, 2], 0.0)
     master = _outward(blk.nodes, faces_on(blk, top), np.array([0.0, 0.0, 1.0])) + n1
     itf = Interface("sphere_on_block", F[near], master, case.k_pressure_Pa_per_m, level=level)
     slave = itf.slave
-    area = _tributary(V, F[near])
+    area = face_areas(V, F[near])
     E_star = case.E_Pa / (2 * (1 - case.nu ** 2))
     a = (3 * case.force_N * R / (4 * E_star)) ** (1 / 3)
     delta = a ** 2 / R
@@ -129,10 +124,7 @@ def hertz_on_block(case: hertz.HertzCase = hertz.HertzCase(), h_pole_m: float = 
     p0_h = 3 * force / (2 * np.pi * a_h ** 2)
     p = f / area[slave]
     r = np.linalg.norm(V[slave, :2], axis=1)
-    a_fe = float(np.sqrt(2.5 * (f @ r ** 2) / force))
-    shape = np.sqrt(np.clip(1 - (r / a_fe) ** 2, 0.0, None))
-    w = area[slave]
-    p0_fe = float((w * p) @ shape / (w @ shape ** 2))
+    a_fe, p0_fe, _ = hertz.fitted_patch(r, f, area[slave])
     return {"a_m": a_fe, "a_hertz_m": a_h, "p0_Pa": p0_fe, "p0_hertz_Pa": p0_h, "force_N": force,
             "force_hertz_N": case.force_N, "radius_rel_error": abs(a_fe - a_h) / a_h,
             "peak_rel_error": abs(p0_fe - p0_h) / p0_h, "approach_force_rel_error": abs(force - case.force_N) /
@@ -196,9 +188,7 @@ def hinge(E_ligament_Pa: float = 2.6e8, moment_Nm: float = 0.05, gap_m: float = 
     res = newton.solve(newton.StaticProblem(body, f.ravel(), fixed), steps=1, tol=1e-9)
     U = res.u.reshape(-1, 3)
     bnodes = np.intersect1d(ids[1], used)
-    d = nodes[bnodes] - nodes[bnodes].mean(axis=0)
-    Uc = U[bnodes] - U[bnodes].mean(axis=0)
-    theta = np.linalg.solve((d ** 2).sum() * np.eye(3) - d.T @ d, np.cross(d, Uc).sum(axis=0))
+    _, theta = small_rigid_motion(nodes[bnodes], U[bnodes])
     fc = body.forces(res.u)["pivot"]
     z_c = float(fc @ nodes[itf.slave, 2] / fc.sum())
     z0, z1 = 9 * mm, 10 * mm

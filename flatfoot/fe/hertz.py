@@ -153,12 +153,7 @@ def solve(case: HertzCase = HertzCase(), h_pole_m: float = 2.5e-4, growth: float
     p = f / area[cand]
     r = np.linalg.norm(nodes[cand, :2], axis=1)
     on = f > 0
-    a_fe = float(np.sqrt(2.5 * (f @ r ** 2) / f.sum()))
-    weights = area[cand]
-    s_hertz = np.sqrt(np.clip(1 - (r / a_fe) ** 2, 0.0, None))
-    p0_fit = float((weights * p) @ s_hertz / (weights @ s_hertz ** 2))  # the semi-ellipse of radius a_fe fitted
-    inside = r < a_fe
-    rms = np.sqrt(np.average((p[inside] - p0_fit * s_hertz[inside]) ** 2, weights=weights[inside])) / p0_fit
+    a_fe, p0_fit, rms = fitted_patch(r, f, area[cand])
     return {"a_m": a_fe, "a_hertz_m": case.a_m, "p0_Pa": p0_fit, "p0_hertz_Pa": case.p0_Pa,
             "nodal_peak_Pa": float(p.max()),
             "radius_rel_error": float(abs(a_fe - case.a_m) / case.a_m),
@@ -168,6 +163,20 @@ def solve(case: HertzCase = HertzCase(), h_pole_m: float = 2.5e-4, growth: float
             "force_balance_rel_error": float(abs(f.sum() - case.force_N) / case.force_N),
             "h_pole_m": h_pole_m, "n_nodes": int(len(nodes)), "n_tets": int(len(tets)),
             "n_contact_nodes": int(on.sum()), "r_m": r, "p_Pa": p}
+
+
+def fitted_patch(r: np.ndarray, f: np.ndarray, area: np.ndarray) -> tuple[float, float, float]:
+    """The contact patch of nodal forces ``f`` (N) at radii ``r`` (m) with tributary areas ``area`` (m²), read as
+    Hertz's (:func:`solve`): the radius a = √(5⟨r²⟩/2) of the forces' second moment, the amplitude p0 of the
+    semi-ellipse p0 √(1 − r²/a²) fitted to the nodal pressures f / area (area-weighted least squares), and the
+    rms of the pressures inside a about it over p0."""
+    p = f / area
+    a = float(np.sqrt(2.5 * (f @ r ** 2) / f.sum()))
+    shape = np.sqrt(np.clip(1 - (r / a) ** 2, 0.0, None))
+    p0 = float((area * p) @ shape / (area @ shape ** 2))
+    inside = r < a
+    rms = float(np.sqrt(np.average((p[inside] - p0 * shape[inside]) ** 2, weights=area[inside])) / p0)
+    return a, p0, rms
 
 
 #: Mesh levels of the verification: surface spacing at the pole (m) and the refinement zones (radius, edge; in a).

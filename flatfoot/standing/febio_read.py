@@ -22,6 +22,7 @@ import scipy.sparse as sp
 
 from flatfoot.fe import assembly, constraints, contact, integrate
 from flatfoot.fe.materials import lame
+from flatfoot.fe.verification import face_areas
 from flatfoot.standing.febio import SPEC_VERSION
 from flatfoot.standing.model import StandingModel
 
@@ -299,22 +300,13 @@ def to_model(feb: FebFile) -> Rebuilt:
     if "contact_k_N_per_mm" in feb.meta:
         k = np.asarray(feb.meta["contact_k_N_per_mm"], float) * 1e3
     else:  # FEBio's own reading: the pressure penalty over each node's tributary area
-        k = feb.contacts[0]["penalty"] * 1e9 * _tributary_m2(nodes, feb.surfaces[primary], plantar)
+        k = feb.contacts[0]["penalty"] * 1e9 * face_areas(nodes, feb.surfaces[primary])[plantar]
     pc = contact.PenaltyContact(plantar, k)
     j = joint[0]
     g = contact.Ground(force_N=j["force_N"], mass_kg=feb.meta.get("ground_mass_kg", 1.0), normal=j["axis"],
                        pivot_m=j["origin_mm"] * 1e-3)
     model = integrate.Model(nodes, K, Z, Z, cons, f.ravel(), pc, g)
     return Rebuilt(model, tets, lam, mu, E, nu, plantar)
-
-
-def _tributary_m2(nodes_m: np.ndarray, facets: np.ndarray, at: np.ndarray) -> np.ndarray:
-    """A third of each triangle's area to each of its nodes, at the nodes ``at`` (m²)."""
-    a, b, c = (nodes_m[facets[:, i]] for i in range(3))
-    area = 0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1)
-    out = np.zeros(len(nodes_m))
-    np.add.at(out, facets.ravel(), np.repeat(area / 3, 3))
-    return out[at]
 
 
 def roundtrip(sm: StandingModel, path: str | Path, ours: integrate.State | None = None) -> dict:

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from flatfoot.geometry.rigid import small_rigid_motion
 from flatfoot.mesh.volume import VolumeMesh
 
 #: the joints whose rotations chapters 5 and 7 report: (key, proximal bone, distal bone)
@@ -22,13 +23,7 @@ REPORTED = (("subtalar", "talus", "calcaneus"), ("talonavicular", "talus", "navi
 def bone_motion(mesh: VolumeMesh, u: np.ndarray, bone: str) -> tuple[np.ndarray, np.ndarray]:
     """(t (3,) m, θ (3,) rad): the rigid motion fitted to the displacement ``u`` (3n,) of the bone's nodes."""
     nodes = np.unique(mesh.tets[mesh.region == mesh.regions.index(bone)])
-    d = mesh.nodes_m[nodes] - mesh.nodes_m[nodes].mean(axis=0)
-    U = u.reshape(-1, 3)[nodes]
-    # u − t = θ × d: with the translation eliminated (centred), θ solves Σ [d]×ᵀ [d]× θ = Σ d × u
-    Uc = U - U.mean(axis=0)
-    A = (d ** 2).sum() * np.eye(3) - d.T @ d  # Σ (|d|² I − d dᵀ)
-    theta = np.linalg.solve(A, np.cross(d, Uc).sum(axis=0))
-    return U.mean(axis=0), theta
+    return small_rigid_motion(mesh.nodes_m[nodes], u.reshape(-1, 3)[nodes])
 
 
 def joint_rotation_deg(mesh: VolumeMesh, u: np.ndarray, proximal: str, distal: str) -> float:
