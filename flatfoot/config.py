@@ -31,6 +31,7 @@ from flatfoot.mesh.node_sets import NodeSetParams
 from flatfoot.pipeline import Settings
 from flatfoot.standing.model import StandingParams
 from flatfoot.surfaces.prepare import SurfaceParams
+from flatfoot.surgery.planning import SweepParams
 
 
 class ProfileError(ValueError):
@@ -54,6 +55,9 @@ class BookParams:
     #: 07: the variants of data/surgical_variants.csv (with the sham control), each through chapters 1–3 and standing
     surgery_variants: tuple[str, ...] = ("none", "sham", "mco_4", "mco_8", "mco_12", "lcl_6", "lcl_8", "lcl_10")
     sweep_workers: int = 2  #: 07: variants built at once (separate processes)
+    #: 07: the profile the sweep (and the whole chapter) runs on, the most physical one with 0.1 s standing; its
+    #: chapter 1–2 settings must be this profile's (its mesh is chapter 5's beside this one); "": this profile
+    sweep_profile: str = "converged"
     #: 05, 06: the profile shown beside this one (its surfaces and connective tissue shared when their settings are
     #: this profile's); "": none
     converged_profile: str = "converged"
@@ -79,6 +83,7 @@ class Profile:
     mesh: MeshParams = field(default_factory=MeshParams)
     node_sets: NodeSetParams = field(default_factory=NodeSetParams)
     standing: StandingParams = field(default_factory=StandingParams)
+    surgery: SweepParams = field(default_factory=SweepParams)
     book: BookParams = field(default_factory=BookParams)
 
     def settings(self) -> Settings:

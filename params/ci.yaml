@@ -11,6 +11,8 @@ connective:
 mesh:
   radius_edge: 2.0
   min_dihedral_deg: 10.0
+surgery:
+  noise_runs: 2                          # paper: 5; the smoke test's band from two
 book:
   fe_mesh_edge_mm: 9.0
   fe_mesh_max_volume_mm3: 300.0
@@ -19,8 +21,9 @@ book:
   convergence_max_volume_mm3: [60.0, 20.0]
   step_check: false
   sensitivity_factors: ["p_coef (eq. 4)", "mass matrix", "time step"]   # a smoke test of the study
-  surgery_variants: [none, lcl_8]        # the sweep's smoke test
+  surgery_variants: [none, sham, lcl_8]  # the sweep's smoke test (the sham: the identity)
   sweep_workers: 1
+  sweep_profile: ""                      # the sweep on this profile (the suite's time)
   converged_profile: ci_converged        # 05, 06: the converged choices at this size
   physiological_profile: ""              # 05, 06: none beside it: ci_physiological takes 8 min on the phantom
                                          # (the suite's budget); the tests solve hyperelastic standing on a block

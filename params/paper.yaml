@@ -43,6 +43,19 @@ standing:                                # chapter 5 (flatfoot.standing.Standing
   joint_penalty_Pa_per_m: 1.0e+11        # (articulated) the joints' contact pressure per penetration
   omega: 1000.0                          # CSM ω (s⁻¹)
   body_weight_share: 1.0                 # the paper puts the whole body weight on one foot
+surgery:                                 # chapter 7's variants (flatfoot.surgery.planning.SweepParams)
+  method: morph                          # the unoperated mesh moved by the operation (remesh: chapters 1-3 again)
+  morph:                                 # flatfoot.surgery.morph.MorphParams
+    blend_mm: 10.0                       # the cut bone's motion blended across the cut over this width
+    min_volume_ratio: 0.05               # a tet shrunk below this fraction of its volume refuses the morph
+    stiffening: 1.0                      # the extension's tet stiffness ~ volume^-1 (small tets deform least)
+    steps: 8                             # the bones' motion in 8 increments
+    joint_reach_mm: 5.0                  # bone nodes this close to a bone that moves otherwise follow the extension
+  noise_runs: 5                          # shams with tiny perturbations: each figure's noise band
+  noise_shift_um: 0.5                    # tuberosity shift within +-0.5 um
+  noise_jitter_um: 0.1                   # every free node jittered by 0.1 um (standard deviation per axis)
+  noise_seed: 35
+  noise_factor: 2.0                      # an effect counts beyond 2 noise bands
 book:                                    # the chapters' own studies (flatfoot.config.BookParams)
   neighbour_margin_mm: 10.0
   fe_mesh_edge_mm: 5.0                   # 04: foot-like timing mesh, ~66k tets
@@ -54,6 +67,7 @@ book:                                    # the chapters' own studies (flatfoot.c
   sensitivity_factors: []                # 06: empty: every factor of data/sensitivity_factors.csv
   surgery_variants: [none, sham, mco_4, mco_8, mco_12, lcl_6, lcl_8, lcl_10]
   sweep_workers: 2                       # 07: variants built at once
+  sweep_profile: converged               # 07: the chapter and its sweep on the converged profile
   converged_profile: converged           # 05, 06: shown beside this profile
   physiological_profile: physiological   # 05, 06: and the hyperelastic one
   physiological_laws: [chokhandre2012_ogden, paper_neo_hooke]   # 06: its soft tissue with the other laws

@@ -10,6 +10,11 @@ tuberosity (the heel pad is fixed to it), blended to nothing across the cut plan
 
 The plane's position and tilt are parameters (``MCOParams``), not anatomy tables: the defaults are our choice of a
 typical oblique cut (no source gives one number).
+
+Each operation is also an :class:`Osteotomy`: the motion it gives the bones (which bone is cut where, which fragment
+and which whole bones move, by what rigid motion). The surface edits here build new bones from it; a surgical
+variant that morphs the unoperated foot's mesh (:mod:`flatfoot.surgery.morph`) moves the mesh's bone nodes by the
+same motion.
 """
 
 from __future__ import annotations
@@ -18,10 +23,64 @@ from dataclasses import dataclass
 
 import numpy as np
 import trimesh
+from scipy.spatial import cKDTree
 
 from flatfoot.interfaces import manifold
 from flatfoot.patient.frame import FootAxes
 from flatfoot.surgery.arch import bone_axis
+
+
+@dataclass(frozen=True)
+class Osteotomy:
+    """An operation's motion of the bones: ``bone`` is cut by the plane {x : x·``normal`` = ``offset_mm``}; its
+    fragment on the ``side`` of the plane (+1: x·normal > offset) moves, with the whole bones ``with_fragment``, by
+    the translation ``translation_mm`` (MCO) or the turn by ``angle_rad`` about the axis ``axis`` through
+    ``pivot_mm`` (LCL); every other bone stays. mm throughout."""
+
+    operation: str  #: ``mco`` | ``lcl``
+    bone: str
+    normal: np.ndarray  #: (3,) unit
+    offset_mm: float
+    side: int  #: +1 | −1: the moving fragment's side of the plane
+    with_fragment: tuple[str, ...] = ()
+    translation_mm: np.ndarray | None = None  #: (3,)
+    pivot_mm: np.ndarray | None = None  #: (3,)
+    axis: np.ndarray | None = None  #: (3,) unit
+    angle_rad: float = 0.0
+
+    def carry(self, x: np.ndarray, weight) -> np.ndarray:
+        """Points ``x`` (n, 3) moved by the fraction ``weight`` (scalar or (n,)) of the fragment's motion."""
+        x = np.asarray(x, float)
+        w = np.broadcast_to(np.asarray(weight, float), (len(x),))
+        if self.translation_mm is not None:
+            return x + np.outer(w, self.translation_mm)
+        return _turn(x, self.pivot_mm, self.axis, w * self.angle_rad)
+
+    def weight(self, x: np.ndarray, bone: str, blend_mm: float = 0.0) -> np.ndarray:
+        """(n,) the fraction of the motion each point ``x`` of ``bone`` takes: 1 for a bone that moves whole, 0 for
+        one that stays; on the cut bone 1 on the fragment's side and 0 on the other, blended (smoothstep) over
+        ``blend_mm`` across the plane (0: a step at the plane)."""
+        x = np.asarray(x, float)
+        if bone in self.with_fragment:
+            return np.ones(len(x))
+        if bone != self.bone:
+            return np.zeros(len(x))
+        beyond = self.side * (x @ self.normal - self.offset_mm)
+        if blend_mm <= 0:
+            return (beyond > 0).astype(float)
+        return _smoothstep(beyond / blend_mm + 0.5)
+
+    def move(self, x: np.ndarray, bone: str, blend_mm: float = 0.0) -> np.ndarray:
+        """Points ``x`` (n, 3) of ``bone`` where the operation puts them (:meth:`weight` of the motion); a bone
+        that stays is returned as a copy, unchanged to the last bit."""
+        w = self.weight(x, bone, blend_mm)
+        return np.array(x, float) if not w.any() else self.carry(x, w)
+
+    def moves_anything(self) -> bool:
+        """Whether the motion is not the identity (a sham's is)."""
+        if self.translation_mm is not None:
+            return bool(np.any(self.translation_mm != 0))
+        return self.angle_rad != 0
 
 
 @dataclass(frozen=True)
@@ -47,6 +106,14 @@ def _smoothstep(tau: np.ndarray) -> np.ndarray:
     return tau * tau * (3 - 2 * tau)
 
 
+def mco_osteotomy(calcaneus: trimesh.Trimesh, axes: FootAxes, p: MCOParams | None = None) -> Osteotomy:
+    """The MCO as a motion: the calcaneus's part behind :func:`mco_plane` translated by ``shift_mm`` medially."""
+    p = p or MCOParams()
+    point, n = mco_plane(calcaneus, axes, p)
+    return Osteotomy("mco", "calcaneus", n, float(point @ n), -1,
+                     translation_mm=p.shift_mm * np.asarray(axes.medial, float))
+
+
 def mco(bones: dict[str, trimesh.Trimesh], skin: trimesh.Trimesh, axes: FootAxes, params: MCOParams | None = None
         ) -> tuple[dict[str, trimesh.Trimesh], trimesh.Trimesh, dict]:
     """The bones and skin after an MCO: a new calcaneus (anterior fragment joined to the shifted tuberosity), every
@@ -57,14 +124,14 @@ def mco(bones: dict[str, trimesh.Trimesh], skin: trimesh.Trimesh, axes: FootAxes
     if "calcaneus" not in bones:
         raise KeyError("MCO needs a 'calcaneus' bone")
     calc = bones["calcaneus"]
-    point, n = mco_plane(calc, axes, p)
-    offset = float(point @ n)
+    cut = mco_osteotomy(calc, axes, p)
+    n, offset = cut.normal, cut.offset_mm
+    point = mco_plane(calc, axes, p)[0]
     posterior = manifold.keep_below(calc, n, offset)
     anterior = manifold.keep_below(calc, -n, -offset)
     if posterior.volume <= 0 or anterior.volume <= 0:
         raise ValueError(f"the MCO plane at {p.cut_fraction:.2f} of the calcaneus's length does not cut it in two")
-    shifted = posterior.copy()
-    shifted.apply_translation(p.shift_mm * axes.medial)
+    shifted = trimesh.Trimesh(cut.carry(posterior.vertices, 1.0), posterior.faces, process=False)
     joined = manifold.union([anterior, shifted])
     if not joined.is_watertight or joined.body_count != 1:
         raise ValueError(f"the MCO fragments shifted by {p.shift_mm} mm no longer touch: no single calcaneus")
@@ -102,18 +169,27 @@ def _turn(x: np.ndarray, pivot: np.ndarray, up: np.ndarray, angle) -> np.ndarray
     return pivot + d * np.cos(a) + np.cross(u, d) * np.sin(a) + np.outer(d @ u, u) * (1 - np.cos(a))
 
 
-def lcl(bones: dict[str, trimesh.Trimesh], skin: trimesh.Trimesh, axes: FootAxes, params: LCLParams | None = None
-        ) -> tuple[dict[str, trimesh.Trimesh], trimesh.Trimesh, dict]:
-    """The bones and skin after a lateral column lengthening (Evans type).
+def talar_head_centre(bones: dict[str, trimesh.Trimesh], axes: FootAxes, reach_mm: float = 4.0) -> np.ndarray:
+    """The centre of the talar head (mm): of the sphere fitted (least squares, algebraic) to the talus's vertices
+    within ``reach_mm`` of the navicular — the talonavicular joint's ball, so that a turn about an axis through it
+    slides the navicular over the head instead of driving it in. Without a navicular, or with fewer than 12 such
+    vertices, the centroid of the talus's distal fifth (:func:`~flatfoot.surgery.arch.bone_axis`)."""
+    distal = axes.to_world(bone_axis(axes, bones["talus"])[1])
+    if "navicular" not in bones:
+        return distal
+    t = np.asarray(bones["talus"].vertices, float)
+    d, _ = cKDTree(np.asarray(bones["navicular"].vertices)).query(t, distance_upper_bound=reach_mm)
+    x = t[np.isfinite(d)]
+    if len(x) < 12:
+        return distal
+    A = np.c_[2 * x, np.ones(len(x))]
+    sol = np.linalg.lstsq(A, (x * x).sum(axis=1), rcond=None)[0]
+    return sol[:3]
 
-    The anterior calcaneus is cut off by a plane across the foot (normal ``long``) ``cut_from_front_mm`` behind its
-    front, and the forefoot — that fragment and every bone but those of :data:`HINDFOOT` — turns about a vertical
-    axis through the talar head (the centre of the talus's distal fifth), toward medial, by the angle that opens the
-    cut by ``graft_mm`` at the calcaneus's lateral cortex. The opening is filled with bone (the graft: the hull of
-    the cut section swept through the turn) and the calcaneus, graft and fragment are joined as one bone. The skin
-    turns with the forefoot, blended to nothing over ``skin_blend_mm`` around the cut. Returns (bones, skin,
-    report)."""
-    p = params or LCLParams()
+
+def _lcl_cut(bones: dict[str, trimesh.Trimesh], axes: FootAxes, p: LCLParams):
+    """The LCL's osteotomy, the calcaneus's two pieces, the cut section's vertices and the lateral cortex's arm (mm
+    from the turning axis)."""
     if not set(HINDFOOT) <= set(bones):
         raise KeyError(f"LCL needs the bones {list(HINDFOOT)}")
     calc = bones["calcaneus"]
@@ -125,10 +201,37 @@ def lcl(bones: dict[str, trimesh.Trimesh], skin: trimesh.Trimesh, axes: FootAxes
     posterior = manifold.keep_below(calc, axes.long, offset)
     anterior = manifold.keep_below(calc, -axes.long, -offset)
     section = np.asarray(posterior.vertices)[np.abs(posterior.vertices @ axes.long - offset) < 1e-6]
-    head = axes.to_world(bone_axis(axes, bones["talus"])[1])
+    head = talar_head_centre(bones, axes)
     lateral = section[np.argmin((section - head) @ axes.medial)]  # the cut's lateral cortex
     arm = float(np.linalg.norm(((lateral - head) - ((lateral - head) @ axes.up) * axes.up)))
     angle = float(2 * np.arcsin(min(p.graft_mm / (2 * arm), 1.0)))  # the chord at the lateral cortex = graft_mm
+    forefoot = tuple(name for name in bones if name not in HINDFOOT)
+    cut = Osteotomy("lcl", "calcaneus", np.asarray(axes.long, float), offset, +1, forefoot,
+                    pivot_mm=np.asarray(head, float), axis=np.asarray(axes.up, float), angle_rad=angle)
+    return cut, posterior, anterior, section, arm
+
+
+def lcl_osteotomy(bones: dict[str, trimesh.Trimesh], axes: FootAxes, p: LCLParams | None = None) -> Osteotomy:
+    """The LCL as a motion: the calcaneus's part in front of the cut and every bone but :data:`HINDFOOT` turned
+    about the vertical axis through the talar head by the angle that opens the lateral cortex by ``graft_mm``."""
+    return _lcl_cut(bones, axes, p or LCLParams())[0]
+
+
+def lcl(bones: dict[str, trimesh.Trimesh], skin: trimesh.Trimesh, axes: FootAxes, params: LCLParams | None = None
+        ) -> tuple[dict[str, trimesh.Trimesh], trimesh.Trimesh, dict]:
+    """The bones and skin after a lateral column lengthening (Evans type).
+
+    The anterior calcaneus is cut off by a plane across the foot (normal ``long``) ``cut_from_front_mm`` behind its
+    front, and the forefoot — that fragment and every bone but those of :data:`HINDFOOT` — turns about a vertical
+    axis through the talar head (:func:`talar_head_centre`), toward medial, by the angle that opens the
+    cut by ``graft_mm`` at the calcaneus's lateral cortex. The opening is filled with bone (the graft: the hull of
+    the cut section swept through the turn) and the calcaneus, graft and fragment are joined as one bone. The skin
+    turns with the forefoot, blended to nothing over ``skin_blend_mm`` around the cut. Returns (bones, skin,
+    report)."""
+    p = params or LCLParams()
+    cut, posterior, anterior, section, arm = _lcl_cut(bones, axes, p)
+    calc, head, angle, offset = bones["calcaneus"], cut.pivot_mm, cut.angle_rad, cut.offset_mm
+    s_cut = offset - float(axes.origin @ axes.long)
 
     def turn(x, a):
         return _turn(x, head, axes.up, a)

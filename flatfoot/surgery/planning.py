@@ -1,11 +1,18 @@
-"""Surgical planning (issue 8 §2–5): the PTT flatfoot, the operations as variants of the whole pipeline, the sweep.
+"""Surgical planning (issues 8, 35): the PTT flatfoot, the operations as variants of the foot, the sweep.
 
 A variant is one operation of ``data/surgical_variants.csv`` (no surgery, MCO by a medial shift, LCL by a graft
-length, and a sham: the MCO's cut with no shift, a control for what re-running chapters 1–3 alone changes).
-:func:`run_variant` applies it as a geometry edit to the patient's repaired surfaces (:mod:`surgery`, through
-:func:`surfaces.prepare_surfaces`'s ``edit`` hook) and then runs chapters 1–3 unchanged — joint gaps, skin
-clearance, simplification, connective tissue placed by the same rules (so attachments follow the moved fragments),
-the volume mesh — and chapter 5's standing on the flatfoot (:func:`ptt_params`). Each variant gives one row of
+length, and a sham: the MCO with no shift, the control), or a noise run (:func:`noise_variants`). Two methods
+(``SweepParams.method``):
+
+* ``morph`` (default): the unoperated foot's mesh moved by the operation's bone motion
+  (:mod:`flatfoot.surgery.morph`); every structure, tet and node of the unoperated foot is kept, and an edit that
+  moves nothing is the unoperated foot itself;
+* ``remesh``: the operation as a geometry edit of the patient's repaired surfaces (:mod:`surgery`, through
+  :func:`surfaces.prepare_surfaces`'s ``edit`` hook), then chapters 1–3 again — joint gaps, skin clearance,
+  simplification, connective tissue placed by the same rules, the volume mesh (the first stage's method: its sham
+  changed the peak pressure by 30 %).
+
+Either way chapter 5's standing then runs on the flatfoot (:func:`ptt_params`). Each variant gives one row of
 figures (:func:`variant_figures`): plantar pressure, medial / lateral forefoot share, midfoot contact, arch
 metrics and the stress in the talonavicular joint region (:func:`joint_stress`). :func:`best_variant` picks one by a
 stated criterion.
@@ -26,12 +33,12 @@ import pandas as pd
 from scipy.spatial import cKDTree
 
 from flatfoot import pipeline, standing
-from flatfoot.fe import integrate
+from flatfoot.fe import assembly, integrate
 from flatfoot.geometry import levelset
 from flatfoot.io import atomic, paths
-from flatfoot.mesh import containers
+from flatfoot.mesh import containers, volume_io
 from flatfoot.patient import frame, load_patient
-from flatfoot.surgery import arch
+from flatfoot.surgery import arch, effects, morph
 from flatfoot.surgery import edits as surgery
 
 
@@ -47,18 +54,63 @@ def _step(variant: Variant, what: str):
         raise VariantError(f"{variant.label}: {what}: {type(exc).__name__}: {exc}") from exc
 
 
-#: The operations a variant may name; ``sham`` is the MCO's cut and rejoin with no shift.
+#: The operations a variant may name; ``sham`` is the MCO with no shift; ``noise`` a noise run (not in the table).
 OPERATIONS = ("none", "sham", "mco", "lcl")
 #: The operations that are surgery (candidates for the best variant and the published trends).
-SURGERY = ("mco", "lcl")
+SURGERY = effects.SURGERY
+METHODS = ("morph", "remesh")
+
+
+@dataclass(frozen=True)
+class SweepParams:
+    """How chapter 7's variants are built and judged (the profile's ``surgery`` section)."""
+
+    method: str = "morph"  #: ``morph`` the unoperated mesh, or ``remesh`` the edited surfaces (chapters 1–3 again)
+    morph: morph.MorphParams = morph.MorphParams()
+    noise_runs: int = 5  #: shams with tiny perturbations whose spread is each figure's noise band
+    noise_shift_um: float = 0.5  #: each noise run shifts the tuberosity by a uniform draw within ± this (µm)
+    noise_jitter_um: float = 0.1  #: and moves every free node by a normal draw of this deviation per axis (µm)
+    noise_seed: int = 35  #: noise run k draws from the generator seeded with noise_seed + k
+    noise_factor: float = 2.0  #: an effect counts beyond this many noise bands
 
 
 @dataclass(frozen=True)
 class Variant:
     name: str  #: e.g. ``mco_8``; the key of its figures in ``summary.json``
-    operation: str  #: ``none`` | ``sham`` | ``mco`` | ``lcl``
-    size_mm: float  #: MCO: medial shift; LCL: graft length at the lateral cortex
+    operation: str  #: ``none`` | ``sham`` | ``mco`` | ``lcl`` | ``noise``
+    size_mm: float  #: MCO: medial shift; LCL: graft length at the lateral cortex; noise: the tuberosity shift
     label: str
+    seed: int = -1  #: a noise run's generator seed
+
+
+def noise_variants(params: SweepParams) -> list[Variant]:
+    """The noise runs: ``noise_1`` … ``noise_<noise_runs>``, each the sham's path with a tuberosity shift drawn
+    uniformly within ± ``noise_shift_um`` and (at the morph) a jitter of the free nodes (:func:`jitter`)."""
+    out = []
+    for k in range(1, params.noise_runs + 1):
+        rng = np.random.default_rng(params.noise_seed + k)
+        shift_mm = float(rng.uniform(-1.0, 1.0)) * params.noise_shift_um * 1e-3
+        out.append(Variant(f"noise_{k}", "noise", shift_mm, f"noise run {k}", params.noise_seed + k))
+    return out
+
+
+def jitter(variant: Variant, n_nodes: int, params: SweepParams) -> np.ndarray | None:
+    """A noise run's node jitter ``(n_nodes, 3)`` mm (normal, ``noise_jitter_um`` per axis), None for others."""
+    if variant.operation != "noise":
+        return None
+    rng = np.random.default_rng(variant.seed)
+    rng.uniform()  # the shift's draw (noise_variants)
+    return rng.normal(0.0, params.noise_jitter_um * 1e-3, (n_nodes, 3))
+
+
+def osteotomy_for(variant: Variant, bones: dict, axes) -> surgery.Osteotomy | None:
+    """The bone motion of ``variant`` on the unoperated ``bones`` in the foot frame ``axes`` (None: no surgery)."""
+    if variant.operation == "none":
+        return None
+    if variant.operation in ("mco", "sham", "noise"):
+        shift = 0.0 if variant.operation == "sham" else variant.size_mm
+        return surgery.mco_osteotomy(bones["calcaneus"], axes, surgery.MCOParams(shift_mm=shift))
+    return surgery.lcl_osteotomy(bones, axes, surgery.LCLParams(graft_mm=variant.size_mm))
 
 
 def variants(path=None) -> list[Variant]:
@@ -81,8 +133,8 @@ def edit_for(variant: Variant):
 
     def edit(segs, skin):
         axes = frame.plantar_frame(segs)
-        if variant.operation in ("mco", "sham"):
-            shift = variant.size_mm if variant.operation == "mco" else 0.0
+        if variant.operation in ("mco", "sham", "noise"):
+            shift = 0.0 if variant.operation == "sham" else variant.size_mm
             bones, new_skin, rep = surgery.mco(segs, skin, axes, surgery.MCOParams(shift_mm=shift))
         else:
             bones, new_skin, rep = surgery.lcl(segs, skin, axes, surgery.LCLParams(graft_mm=variant.size_mm))
@@ -148,6 +200,26 @@ def joint_stress(sm: standing.StandingModel, mesh: containers.VolumeMesh, u: np.
             "joint_compression_mean_kPa": float(comp @ vol / vol.sum())}
 
 
+def fascia_strain(mesh: containers.VolumeMesh, u: np.ndarray) -> dict:
+    """How taut the plantar fascia stands: each fascia region's (material ``fascia``) axial strain, a·ε·a along
+    its long axis a (the principal axis of its tets' centroids), volume-weighted over every fascia tet (%, tension
+    positive) — the fractional length change a strain gauge along the band measures; and the number of bands."""
+    fascia = [k for k, m in enumerate(mesh.materials) if m == "fascia"]
+    if not fascia:
+        return {"plantar_fascia_strain_pct": float("nan"), "n_fascia_bands": 0}
+    sel = np.flatnonzero(np.isin(mesh.region, fascia))
+    G, vol = assembly.tet_geometry(mesh.nodes_m, mesh.tets[sel])
+    grad = np.einsum("eai,eaj->eij", u.reshape(-1, 3)[mesh.tets[sel]], G)
+    c = mesh.nodes_mm[mesh.tets[sel]].mean(axis=1)
+    a = np.zeros((len(sel), 3))
+    for k in fascia:
+        mine = mesh.region[sel] == k
+        if mine.sum() >= 2:
+            a[mine] = np.linalg.svd(c[mine] - c[mine].mean(axis=0), full_matrices=False)[2][0]
+    eps = np.einsum("ei,eij,ej->e", a, grad, a)  # a·∇u·a = a·ε·a
+    return {"plantar_fascia_strain_pct": float(100 * eps @ vol / vol.sum()), "n_fascia_bands": len(fascia)}
+
+
 def variant_figures(sm, mesh, bones, final, hist, tendons, axes) -> dict:
     """One row of the sweep: chapter 5's key figures (:func:`standing.key_figures`) with the midfoot contact area
     and the medial / lateral forefoot shares, the arch metrics unloaded and loaded, the talonavicular joint stress,
@@ -167,6 +239,7 @@ def variant_figures(sm, mesh, bones, final, hist, tendons, axes) -> dict:
     row.update({f"{k}_standing": v for k, v in loaded.items()})
     row["navicular_drop_mm"] = unloaded["navicular_height_mm"] - loaded["navicular_height_mm"]
     row.update(joint_stress(sm, mesh, final.u))
+    row.update(fascia_strain(mesh, final.u))
     row.update(finite=c["finite"], kinetic_decays=c["kinetic_decays"])
     # issue 7: contact force and shank reaction each balance within 0.5 %, no NaN, kinetic energy decays
     row["checks_pass"] = bool(c["force_balance_error_pct"] <= 0.5 and c["reaction_balance_error_pct"] <= 0.5
@@ -183,28 +256,58 @@ def flatfoot_run(mesh, tendons, body_weight_N: float, axes, params: standing.Sta
     return sm, final, hist, missing
 
 
-def run_variant(patient_folder, variant: Variant, settings: pipeline.Settings, folder, reuse=None, verbose: bool = False
-                ) -> dict:
-    """The whole pipeline on one variant, its outputs in ``folder`` (``01_surface_meshes/``,
-    ``02_connective_tissue/``, ``03_volume_mesh/`` as the chapters write them, and ``figures.json``), and its row of
-    figures. ``reuse`` (no surgery only): a build folder whose chapter 1–3 outputs of this patient are taken as this
-    variant's (they are what the same steps give). Times per step in ``time_<step>_s``."""
+def _roots(reuse) -> dict[str, Path]:
+    """The unoperated foot's build roots per stage (``reuse``: one root for all, or a mapping stage → root)."""
+    if isinstance(reuse, dict):
+        return {k: Path(v) for k, v in reuse.items()}
+    return {stage: Path(reuse) for stage in ("surfaces", "connective", "mesh")}
+
+
+def _unoperated(p, reuse):
+    """The unoperated foot's surfaces, connective tissue, mesh and chapter 2's placement notes."""
+    roots = _roots(reuse)
+    s = pipeline.load_stage(p, "surfaces", roots["surfaces"])
+    c = pipeline.load_stage(p, "connective", roots["connective"])
+    mesh = pipeline.load_stage(p, "mesh", roots["mesh"])
+    ch2 = json.loads((pipeline.stage_dir(p, "connective", roots["connective"]) / "summary.json").read_text())
+    return s, c, mesh, ch2.get("failed_structures", ""), ch2.get("swapped_structures", "")
+
+
+def run_variant(patient_folder, variant: Variant, settings: pipeline.Settings, folder, reuse=None,
+                verbose: bool = False, params: SweepParams | None = None) -> dict:
+    """One variant, its outputs in ``folder`` (``figures.json``; a morphed operation's mesh in ``03_volume_mesh/``;
+    a remeshed one's chapter 1–3 outputs as the chapters write them), and its row of figures. ``reuse``: the build
+    root (or a mapping stage → root) of the unoperated foot's chapters 1–3: the morph's starting point, and the
+    variant without surgery itself. With ``params.method == "remesh"`` an operation runs chapters 1–3 again on its
+    edited surfaces instead. Times per step in ``time_<step>_s``."""
+    params = params or SweepParams()
+    if params.method not in METHODS:
+        raise ValueError(f"surgery.method = {params.method!r}; use one of {', '.join(METHODS)}")
     p = load_patient(patient_folder)
     folder = Path(folder)
     W = p.subject.body_weight_N
     times = {}
     t = time.perf_counter()
-    if reuse is not None:
-        if variant.operation != "none":
-            raise ValueError(f"{variant.name}: only the variant without surgery can reuse the chapters' outputs")
-        src = Path(reuse)
-        s = pipeline.load_stage(p, "surfaces", src)
-        c = pipeline.load_stage(p, "connective", src)
-        bones, tendons, mesh = s.bones, c.tendons, pipeline.load_stage(p, "mesh", src)
-        n_structures = len(c.structures)
-        ch2 = json.loads((pipeline.stage_dir(p, "connective", src) / "summary.json").read_text())
-        failed, swapped = ch2.get("failed_structures", ""), ch2.get("swapped_structures", "")
+    report = {"method": "reused" if variant.operation == "none" else params.method}
+    if variant.operation == "none" or params.method == "morph":
+        if reuse is None:
+            raise ValueError(f"{variant.name}: the {report['method']} variant needs the unoperated foot's build "
+                             "(reuse=<build root>)")
+        s, c, mesh, failed, swapped = _unoperated(p, reuse)
+        bones, tendons, n_structures, axes = s.bones, c.tendons, len(c.structures), s.axes
         times["time_reused_s"] = time.perf_counter() - t
+        if variant.operation != "none":
+            t = time.perf_counter()
+            with _step(variant, "the morph of the unoperated mesh"):
+                cut = osteotomy_for(variant, s.bones, s.axes)
+                m = morph.morph(mesh, cut, s.axes.up, settings.node_sets, s.scale, params.morph,
+                                jitter(variant, len(mesh.nodes_mm), params))
+                bones, mesh = morph.move_bones(s.bones, mesh, m), m.mesh
+                report.update(m.report)
+                report["reused_structure_fraction"] = 1.0
+                if variant.operation in SURGERY:
+                    volume_io.save(mesh, folder / "03_volume_mesh", paraview=True)
+            times["time_morph_s"] = time.perf_counter() - t
     else:
         with _step(variant, "the operation and chapter 1 (surfaces)"):
             s = pipeline.run_surfaces(p, settings, folder / "01_surface_meshes", edit_for(variant), verbose)
@@ -221,8 +324,9 @@ def run_variant(patient_folder, variant: Variant, settings: pipeline.Settings, f
         with _step(variant, "chapter 3 (volume mesh)"):
             mesh, _, _ = pipeline.run_mesh(s, c, settings, folder / "03_volume_mesh")
         times["time_volume_mesh_s"] = time.perf_counter() - t
+        axes = frame.plantar_frame(bones)
+        report.update(reused_node_fraction=0.0, reused_structure_fraction=0.0)
     t = time.perf_counter()
-    axes = frame.plantar_frame(bones)
     row = {"variant": variant.name, "operation": variant.operation, "size_mm": variant.size_mm,
            "label": variant.label, "error": ""}
     with _step(variant, "standing (chapter 5) and its figures"):
@@ -231,6 +335,7 @@ def run_variant(patient_folder, variant: Variant, settings: pipeline.Settings, f
     row.update({"n_nodes": int(len(mesh.nodes_mm)), "n_tets": int(len(mesh.tets)), "n_structures": n_structures,
                 "failed_structures": failed, "swapped_structures": swapped,
                 "ptt_factors_not_applied": ", ".join(missing) or "none"})
+    row.update(report)
     times["time_standing_s"] = time.perf_counter() - t
     row.update(times)
     row["time_total_s"] = float(sum(times.values()))
@@ -250,15 +355,17 @@ def _run_one(args) -> dict:
 
 
 def sweep(patient_folder, chosen: list[Variant], settings: pipeline.Settings, folder, reuse=None, workers: int = 1,
-          progress: bool = True) -> pd.DataFrame:
-    """:func:`run_variant` for each variant (the one without surgery reusing ``reuse``'s chapters), ``workers``
-    at a time in separate processes; one row per variant, in the order given. A variant whose pipeline stops
-    is a row with the reason in ``error`` (and NaN figures), not the end of the sweep."""
+          progress: bool = True, params: SweepParams | None = None) -> pd.DataFrame:
+    """:func:`run_variant` for each variant and then each noise run (:func:`noise_variants`), ``workers`` at a
+    time in separate processes; one row per variant, in the order given, the noise runs last. ``reuse``: the
+    unoperated foot's build (see :func:`run_variant`). A variant whose pipeline stops is a row with the reason in
+    ``error`` (and NaN figures), not the end of the sweep."""
+    params = params or SweepParams()
     folder = Path(folder)
+    chosen = list(chosen) + noise_variants(params)
     if workers > 1 and len(chosen) > 1:  # the variants already share the cores: each carves and simplifies in one
         settings = replace(settings, surface=replace(settings.surface, carve_workers=1, simplify_workers=1))
-    jobs = [(patient_folder, v, settings, folder / v.name, reuse if v.operation == "none" else None)
-            for v in chosen]
+    jobs = [(patient_folder, v, settings, folder / v.name, reuse, False, params) for v in chosen]
     t0 = time.perf_counter()
     rows = {}
 
@@ -277,73 +384,3 @@ def sweep(patient_folder, chosen: list[Variant], settings: pipeline.Settings, fo
         for job in jobs:
             done(_run_one(job))
     return pd.DataFrame([rows[v.name] for v in chosen]).set_index("variant")
-
-
-def best_variant(table: pd.DataFrame, criterion: str = "joint_von_mises_mean_kPa") -> str:
-    """The operation (MCO or LCL: not no surgery, not the sham) with the lowest ``criterion`` among those whose
-    physics checks pass; ties go to the first in the table. Raises if no operation qualifies."""
-    ops = table[table.operation.isin(SURGERY) & table.checks_pass.astype(bool) & np.isfinite(table[criterion])]
-    if not len(ops):
-        raise ValueError(f"no operation passed its physics checks with a finite {criterion}")
-    return str(ops[criterion].idxmin())
-
-
-#: The published trends of literature.md §5 that the sweep is compared with: (trend, source, test on the table)
-TRENDS = (
-    ("MCO: the medial forefoot share falls as the shift grows", "Kobayashi et al. 2024 (MDCO 4/8/12 mm)",
-     "mco", "medial_forefoot_share_pct", "falls"),
-    ("MCO: the lateral forefoot share rises as the shift grows", "Kobayashi et al. 2024",
-     "mco", "lateral_forefoot_share_pct", "rises"),
-    ("MCO: the medial arch rises (navicular height, standing)", "Kobayashi et al. 2024",
-     "mco", "navicular_height_mm_standing", "rises"),
-    ("MCO relieves the talonavicular joint", "Wang et al. 2015 (Abaqus)", "mco", "joint_von_mises_mean_kPa", "below"),
-    ("LCL relieves the talonavicular joint", "Wang et al. 2015", "lcl", "joint_von_mises_mean_kPa", "below"),
-    ("LCL relieves the talonavicular joint more than MCO", "Wang et al. 2015", "lcl", "joint_von_mises_mean_kPa",
-     "lcl<mco"),
-)
-
-
-def published_trends(table: pd.DataFrame) -> pd.DataFrame:
-    """Each trend of :data:`TRENDS` checked on the sweep ``table`` (needs the no-surgery row): "falls" / "rises":
-    the figure moves monotonically that way from no surgery through the operation's sizes; "below": every size
-    gives less than no surgery; "lcl<mco": the smallest LCL value is below the smallest MCO value. A trend whose
-    variants are not all in the table is marked not tested."""
-    rows = []
-    for trend, source, op, col, how in TRENDS:
-        ops = table[table.operation == op].sort_values("size_mm")
-        base = table.loc["none", col] if "none" in table.index else np.nan
-        values = np.r_[base, ops[col].to_numpy(float)]
-        tested, agrees = len(ops) > 0 and np.isfinite(values).all(), False
-        if how in ("falls", "rises"):
-            steps = np.diff(values)
-            agrees = bool(np.all(steps < 0) if how == "falls" else np.all(steps > 0))
-            shown = " → ".join(f"{v:.3g}" for v in values)
-        elif how == "below":
-            agrees = bool(np.all(values[1:] < base))
-            shown = f"none {base:.3g}; " + ", ".join(f"{r.label} {r[col]:.3g}" for _, r in ops.iterrows())
-        else:
-            mco = table.loc[table.operation == "mco", col].to_numpy(float)
-            tested = tested and len(mco) > 0 and np.isfinite(mco).all()
-            agrees = bool(tested and values[1:].min() < mco.min())
-            shown = (f"lowest LCL {values[1:].min():.3g}, lowest MCO {mco.min():.3g}" if tested
-                     else "not all variants run")
-        rows.append({"trend": trend, "source": source, "figure": col, "model": shown if tested else "not run",
-                     "tested": bool(tested), "agrees": bool(agrees and tested)})
-    return pd.DataFrame(rows).set_index("trend")
-
-
-def beyond_control(table: pd.DataFrame, figures: list[str]) -> pd.DataFrame:
-    """Per figure: the sham's change from no surgery (the pipeline's own, ``control``) and each operation's change,
-    and ``n_beyond_control``: how many operations change it by more than the sham does. Needs the rows ``none``
-    and ``sham``; without them every change is NaN and nothing counts as beyond the control."""
-    have = {"none", "sham"} <= set(table.index)
-    ops = [v for v in table.index if table.loc[v, "operation"] in SURGERY]
-    out = pd.DataFrame(index=pd.Index(figures, name="figure"))
-    base = table.loc["none", figures].astype(float) if have else pd.Series(np.nan, index=figures)
-    control = (table.loc["sham", figures].astype(float) - base) if have else pd.Series(np.nan, index=figures)
-    out["control"] = control
-    for v in ops:
-        out[v] = table.loc[v, figures].astype(float) - base
-    change = out[ops].abs().to_numpy(float) if ops else np.zeros((len(figures), 0))
-    out["n_beyond_control"] = (change > np.abs(control.to_numpy(float))[:, None]).sum(axis=1)
-    return out

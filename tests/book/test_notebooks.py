@@ -52,7 +52,10 @@ SUMMARY_KEYS = {
         "flatfoot_navicular_drop_mm", "midfoot_contact_area_cm2", "flatfoot_midfoot_contact_area_cm2",
         "flatfoot_arch_index", "flatfoot_medial_forefoot_share_pct", "operations_built", "n_variants",
         "n_variants_checks_pass", "best_variant", "best_variant_criterion", "n_trends_tested", "n_trends_agreeing",
-        "sweep_table", "none_peak_pressure_kPa", "none_joint_von_mises_mean_kPa", "none_checks_pass"},
+        "sweep_table", "none_peak_pressure_kPa", "none_joint_von_mises_mean_kPa", "none_checks_pass",
+        "sham_vs_none_max_change_pct", "n_noise_runs", "noise_band_peak_pressure_pct", "noise_band_joint_stress_pct",
+        "reused_node_fraction", "reused_structure_fraction", "n_effects_beyond_noise", "n_trends_within_noise",
+        "sweep_time_s", "sweep_profile", "best_variant_beyond_noise"},
     "04_fe_formulation": {"K_vs_skfem_rel_diff", "patch_test_max_error", "bar_rel_error", "csm_decay_max_deviation",
                           "hertz_radius_rel_error", "hertz_peak_rel_error", "locking_benchmark_rel_error",
                           "locking_benchmark_rel_error_linear_tet", "tilted_block_pressure_spread",
@@ -116,7 +119,8 @@ def test_notebooks_run_on_ci_profile(patient, patient_id, tmp_path):
     # only, which also checks the deformable contact against Hertz (issue 34; the suite's time)
     chapters = NOTEBOOKS if patient_id == "phantom" else [nb for nb in NOTEBOOKS if nb != "04_fe_formulation"]
     extra = [] if patient_id == "phantom" else [
-        "NB_ARGS=-y '{profile_overrides: {book: {surgery_variants: [none], converged_profile: \"\"}}}'",
+        "NB_ARGS=-y '{profile_overrides: {book: {surgery_variants: [none], converged_profile: \"\"}, "
+        "surgery: {noise_runs: 0}}}'",
         "NOTEBOOKS=" + " ".join(f"notebooks/{nb}.ipynb" for nb in chapters)]
     run = make("execute", "PROFILE=ci", f"PATIENT={patient}", *extra)
     assert run.returncode == 0, run.stdout[-3000:] + run.stderr[-3000:]
@@ -186,7 +190,8 @@ def test_notebooks_run_on_ci_profile(patient, patient_id, tmp_path):
     assert sp["flatfoot_force_balance_error_pct"] <= 0.5 and sp["flatfoot_reaction_balance_error_pct"] <= 0.5
     assert sp["flatfoot_kinetic_decays"] is True and sp["n_stabiliser_groups"] >= 4
     # the sweep: every variant meshes, solves and keeps the physics checks; no surgery is step 2's flatfoot
-    ran = ["none", "lcl_8"] if patient_id == "phantom" else ["none"]
+    ran = ["none", "sham", "lcl_8"] if patient_id == "phantom" else ["none"]
+    noise = 2 if patient_id == "phantom" else 0
     assert sp["n_variants"] == len(ran) and sp["n_variants_checks_pass"] == len(ran)
     assert sp["operations_built"] is (patient_id == "phantom") and sp["n_trends_tested"] >= (patient_id == "phantom")
     assert sp["none_peak_pressure_kPa"] == pytest.approx(sp["flatfoot_peak_pressure_kPa"], rel=1e-9)
@@ -194,7 +199,12 @@ def test_notebooks_run_on_ci_profile(patient, patient_id, tmp_path):
         assert sp[f"{v}_checks_pass"] is True and sp[f"{v}_force_balance_error_pct"] <= 0.5
         assert sp[f"{v}_joint_von_mises_mean_kPa"] > 0
     assert sp["best_variant"] == ("lcl_8" if patient_id == "phantom" else "none")
-    assert (root / sp["sweep_table"]).read_text().count("\n") == 1 + len(ran)
+    assert (root / sp["sweep_table"]).read_text().count("\n") == 1 + len(ran) + noise
+    assert sp["n_noise_runs"] == noise and sp["sweep_profile"] == "ci"
+    if patient_id == "phantom":  # issue 35: the sham is the identity, the operation a morph of the unoperated foot
+        assert sp["sham_vs_none_max_change_pct"] == 0.0
+        assert sp["reused_node_fraction"] == 1.0 and sp["reused_structure_fraction"] == 1.0
+        assert 0 < sp["noise_band_peak_pressure_pct"] < 1.0 and sp["n_trends_tested"] >= 3
     s = summary(patient_id, "00_patient")
     assert s["n_bones"] == 28 and s["n_surfaces"] == 29
     assert s["kernels_pinned"] is True, s  # make's kernel pins reach the notebooks' kernel

@@ -15,7 +15,7 @@ from flatfoot.interfaces import manifold
 from flatfoot.mesh import containers, node_sets, volume
 from flatfoot.patient import bones as canon
 from flatfoot.surfaces import simplify
-from flatfoot.surgery import planning
+from flatfoot.surgery import effects, planning
 
 
 def test_the_variant_table_has_no_surgery_a_sham_three_mcos_and_three_lcls():
@@ -91,20 +91,6 @@ def test_joint_stress_of_a_uniform_compression_is_hookes_law(joint_block):
     assert 0 < out["joint_volume_mm3"] <= (2 * 1.0 + 2 * 3.0) * 20 * 20
 
 
-def test_best_variant_is_the_lowest_among_operations_that_pass_their_checks():
-    t = pd.DataFrame({"operation": ["none", "sham", "mco", "mco", "lcl", "lcl"],
-                      "joint_von_mises_mean_kPa": [1.0, 0.5, 5.0, 4.0, 2.0, 3.0],
-                      "checks_pass": [True, True, True, True, False, True]},
-                     index=["none", "sham", "mco_4", "mco_8", "lcl_6", "lcl_8"])
-    # lcl_6 is lower but failed its checks; no surgery and the sham are no operation
-    assert planning.best_variant(t) == "lcl_8"
-    t.loc["lcl_8", "joint_von_mises_mean_kPa"] = np.nan
-    assert planning.best_variant(t) == "mco_8"
-    t["checks_pass"] = False
-    with pytest.raises(ValueError, match="no operation"):
-        planning.best_variant(t)
-
-
 def test_a_bone_joined_with_a_step_is_rebuilt_closed_and_close_to_it():
     a = trimesh.creation.box([40.0, 20.0, 20.0])
     b = trimesh.creation.box([20.0, 20.0, 20.0]).apply_translation([25.0, 6.0, 0.0])  # a 6 mm step at the joint
@@ -127,27 +113,6 @@ def _sweep_table(medial, joint):
                          "joint_von_mises_mean_kPa": joint, "checks_pass": True}, index=names)
 
 
-def test_published_trends_are_checked_on_the_sweep_table():
-    t = _sweep_table([30, 28, 26, 25, 29, 29, 29], [10, 9, 8, 7, 6, 5, 9.5])
-    got = planning.published_trends(t)
-    assert got.tested.all()
-    assert got.agrees.to_dict() == {
-        "MCO: the medial forefoot share falls as the shift grows": True,
-        "MCO: the lateral forefoot share rises as the shift grows": True,
-        "MCO: the medial arch rises (navicular height, standing)": False,  # 40 → 41 → 40 → 42 is not monotonic
-        "MCO relieves the talonavicular joint": True,
-        "LCL relieves the talonavicular joint": True,
-        "LCL relieves the talonavicular joint more than MCO": True}  # lowest LCL 5 < lowest MCO 7
-    t.loc["lcl_8", "joint_von_mises_mean_kPa"] = 11.0  # one LCL above no surgery; lowest LCL 6 < 7 still
-    got = planning.published_trends(t)
-    assert not got.loc["LCL relieves the talonavicular joint", "agrees"]
-    assert got.loc["LCL relieves the talonavicular joint more than MCO", "agrees"]
-    only = planning.published_trends(t.loc[["none", "mco_8"]])
-    assert not only.loc["LCL relieves the talonavicular joint", "tested"]
-    assert not only.loc["LCL relieves the talonavicular joint more than MCO", "tested"]
-    assert only.loc["MCO relieves the talonavicular joint", "tested"]
-
-
 def test_the_sweep_figure_is_written(tmp_path):
     from flatfoot.surgery import figures as planning_figures
 
@@ -155,6 +120,8 @@ def test_the_sweep_figure_is_written(tmp_path):
     t.loc["lcl_6", "checks_pass"] = False
     out = planning_figures.sweep(t, tmp_path / "sweep.png", best="lcl_8")
     assert out.exists() and out.stat().st_size > 10_000
+    band = pd.Series({"medial_forefoot_share_pct": 0.5, "joint_von_mises_mean_kPa": 0.2})
+    assert planning_figures.sweep(t, tmp_path / "band.png", band=band).stat().st_size > 10_000
 
 
 def test_a_variant_whose_pipeline_stops_is_a_row_naming_the_step_and_the_sweep_goes_on(phantom_dir, tmp_path,
@@ -167,12 +134,13 @@ def test_a_variant_whose_pipeline_stops_is_a_row_naming_the_step_and_the_sweep_g
     monkeypatch.setattr(pipeline.surfaces, "prepare_surfaces", refuse)
     vs = {v.name: v for v in planning.variants()}
     settings = config.Profile().settings()
-    table = planning.sweep(phantom_dir, [vs["mco_8"], vs["lcl_6"]], settings, tmp_path, workers=1, progress=False)
+    table = planning.sweep(phantom_dir, [vs["mco_8"], vs["lcl_6"]], settings, tmp_path, workers=1, progress=False,
+                           params=planning.SweepParams(method="remesh", noise_runs=0))
     assert list(table.index) == ["mco_8", "lcl_6"] and not table.checks_pass.any()
     assert table.loc["mco_8", "error"] == ("MCO 8 mm: the operation and chapter 1 (surfaces): SurfaceError: "
                                            "calcaneus.stl: the bone lies 60% outside the skin")
     with pytest.raises(ValueError, match="no operation"):
-        planning.best_variant(table.assign(joint_von_mises_mean_kPa=np.nan))
+        effects.best_variant(table.assign(joint_von_mises_mean_kPa=np.nan))
     assert not (tmp_path / "mco_8" / "figures.json").exists()  # nothing half-written for a stopped variant
 
 
@@ -208,19 +176,3 @@ def test_each_operation_on_the_phantom_leaves_one_clean_calcaneus_and_moves_only
         assert not moved_skin.any()  # no shift: the skin stays exactly
     else:
         assert 0 < moved_skin.sum() < len(moved_skin)  # the skin follows locally, not everywhere
-
-
-def test_an_operations_change_counts_only_beyond_the_shams():
-    t = _sweep_table([30, 28, 26, 25, 29, 29, 29], [10, 9, 8, 7, 6, 5, 9.5])
-    sham = t.loc[["none"]].rename(index={"none": "sham"}).assign(operation="sham", joint_von_mises_mean_kPa=8.5,
-                                                                   medial_forefoot_share_pct=29.0)
-    t = pd.concat([t, sham])
-    got = planning.beyond_control(t, ["joint_von_mises_mean_kPa", "medial_forefoot_share_pct"])
-    assert got.loc["joint_von_mises_mean_kPa", "control"] == pytest.approx(-1.5)
-    assert got.loc["joint_von_mises_mean_kPa", "mco_8"] == pytest.approx(-2.0)
-    # joint stress: |change| > 1.5 for mco_8 (2), mco_12 (3), lcl_6 (4), lcl_8 (5); not mco_4 (1), lcl_10 (0.5)
-    assert got.loc["joint_von_mises_mean_kPa", "n_beyond_control"] == 4
-    # medial share, control −1: mco_4 (−2), mco_8 (−4), mco_12 (−5); the LCLs (−1) are not beyond it
-    assert got.loc["medial_forefoot_share_pct", "n_beyond_control"] == 3
-    without = planning.beyond_control(t.drop(index="sham"), ["joint_von_mises_mean_kPa"])
-    assert without.control.isna().all() and (without.n_beyond_control == 0).all()
