@@ -15,6 +15,7 @@ from flatfoot.patient.frame import FootAxes
 from flatfoot.surgery import edits, morph, planning
 
 UP = np.array([0.0, 0.0, 1.0])
+AXES = FootAxes(origin=np.zeros(3), up=UP, long=np.array([1.0, 0, 0]), medial=np.array([0, 1.0, 0]))
 NODE_PARAMS = node_sets.NodeSetParams(plantar_max_height_mm=1.0)
 
 
@@ -49,7 +50,7 @@ def test_an_osteotomy_that_moves_nothing_returns_the_unoperated_mesh_itself(bloc
     assert m.mesh is mesh and not m.displacement_mm.any()
     assert m.report["moved_node_fraction"] == 0 and m.report["reused_node_fraction"] == 1.0
     sham = planning.osteotomy_for(planning.Variant("sham", "sham", 0.0, "sham"), {"calcaneus": block[1]["calcaneus"]},
-                                  FootAxes(origin=np.zeros(3), up=UP, long=np.array([1.0, 0, 0]), medial=np.array([0, 1.0, 0])))
+                                  AXES)
     assert not sham.moves_anything()
 
 
@@ -151,7 +152,7 @@ def test_the_talar_heads_centre_is_the_sphere_of_its_joint_surface():
     c = np.array([10.0, -4.0, 30.0])
     talus = trimesh.creation.icosphere(subdivisions=3, radius=15.0).apply_translation(c)
     navicular = trimesh.creation.icosphere(subdivisions=3, radius=8.0).apply_translation(c + [24.0, 0, 0])
-    axes = FootAxes(origin=np.zeros(3), up=UP, long=np.array([1.0, 0, 0]), medial=np.array([0, 1.0, 0]))
+    axes = AXES
     got = edits.talar_head_centre({"talus": talus, "navicular": navicular}, axes)
     assert np.allclose(got, c, atol=1e-6)
     alone = edits.talar_head_centre({"talus": talus}, axes)  # no navicular: the distal fifth's centroid
