@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from flatfoot import bench_articulated, bench_hyperelastic, config, pipeline, reproducibility, standing
+from flatfoot import bench_articulated, bench_hyperelastic, bench_sweep, config, pipeline, reproducibility, standing
 from flatfoot.fe import (
     assembly,
     constraints,
@@ -261,6 +261,11 @@ def main(profile: str = "paper", sizes: tuple[str, ...] = ("paper", "10x")) -> i
         rows += bench_hyperelastic.rows()
         print("… the articulated foot", file=sys.stderr, flush=True)
         rows += bench_articulated.rows()
+    print("… the surgical sweep", file=sys.stderr, flush=True)
+    rows += bench_sweep.rows(profile)
+    sweep_profile = config.load_profile(profile).book.sweep_profile
+    if sweep_profile and sweep_profile != profile:
+        rows += bench_sweep.rows(sweep_profile)
     rows += book_rows(profile)
     rows.append(("this process: peak RSS (GB)", f"{_peak_rss_gb():.2f}", ""))
     width = max(len(r[0]) for r in rows)

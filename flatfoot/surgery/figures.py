@@ -103,8 +103,8 @@ def morphs(mesh, morphed: dict, axes, path: str | Path, title: str | None = None
             ax.scatter(q[~moved, i], q[~moved, j], s=0.5, color="0.8", rasterized=True)
             sc = ax.scatter(q[moved, i], q[moved, j], s=0.8, c=u[moved], cmap="viridis", rasterized=True)
             ax.set_aspect("equal")
-            ax.set_title(f"{label}: {name}, {moved.mean():.0%} of the nodes moved, up to {u.max():.1f} mm",
-                         fontsize=8)
+            ax.set_title(f"{label} {name}: {moved.mean():.0%} of the nodes moved, up to {u.max():.1f} mm"
+                         if i == 0 else name, fontsize=8)
             ax.set_xlabel(("long", "medial")[i], fontsize=7)
             ax.set_ylabel(("medial", "up")[j - 1], fontsize=7)
             ax.tick_params(labelsize=6)

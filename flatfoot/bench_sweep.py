@@ -1,0 +1,38 @@
+"""Benchmark rows of chapter 7's surgical sweep (issue 35 §5): the book's variants on the default foot, each a morph
+of the unoperated foot's mesh and a standing run of the PTT flatfoot, with the profile's ``sweep_workers``."""
+
+from __future__ import annotations
+
+import tempfile
+import time
+from dataclasses import replace
+
+from flatfoot import config, pipeline
+from flatfoot.io import paths
+from flatfoot.surgery import planning
+
+TARGET_S = "≤ 360"  #: issue 35: the 8-variant sweep on the default foot, 2 cores (the remeshing sweep: 14 min)
+
+
+def rows(profile: str = "paper", patient_id: str = "bodyparts3d_right_foot") -> list[tuple[str, str, str]]:
+    """(label, value, target) rows for the sweep on ``profile``'s mesh (its chapters 1–2 those of the paper book
+    when it shares their settings); needs the chapters run (``make book``)."""
+    cfg = config.load_profile(profile)
+    root = pipeline.build_root(cfg.name)
+    shared = pipeline.build_root("paper") if (cfg.surface, cfg.connective) == (
+        config.load_profile("paper").surface, config.load_profile("paper").connective) else root
+    if not (root / "runs" / patient_id / pipeline.CHAPTERS["mesh"] / "volume_mesh.npz").is_file():
+        return [(f"surgical sweep, {cfg.name}, {patient_id}: not measured", "", "run `make book` first")]
+    chosen = [v for v in planning.variants() if v.name in cfg.book.surgery_variants]
+    params = replace(cfg.surgery, noise_runs=0)  # the variants alone (the chapter adds its noise runs)
+    reuse = {"surfaces": shared, "connective": shared, "mesh": root}
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        table = planning.sweep(paths.DATA / "patients" / patient_id, chosen, cfg.settings(), tmp, reuse=reuse,
+                               workers=cfg.book.sweep_workers, progress=False, params=params)
+        wall = time.perf_counter() - t0
+    ok = int(table.checks_pass.astype(bool).sum())
+    pre = f"surgical sweep, {cfg.name}, {patient_id}: {len(chosen)} variants, {cfg.book.sweep_workers} workers"
+    return [(f"{pre}, {params.method} (s)", f"{wall:.0f}", TARGET_S),
+            (f"{pre}: one variant, mean of its own time (s)", f"{table.time_total_s.mean():.1f}",
+             f"{ok} of {len(table)} pass their checks")]
