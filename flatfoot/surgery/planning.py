@@ -31,6 +31,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 from scipy.spatial import cKDTree
+from threadpoolctl import threadpool_limits
 
 from flatfoot import pipeline, standing
 from flatfoot.fe import assembly, integrate
@@ -343,6 +344,12 @@ def run_variant(patient_folder, variant: Variant, settings: pipeline.Settings, f
     return row
 
 
+def _one_thread() -> None:
+    """A sweep worker's start: BLAS and PARDISO on one thread, so that the workers share the cores instead of each
+    starting a thread per core."""
+    threadpool_limits(1)
+
+
 def _run_one(args) -> dict:
     """:func:`run_variant`, or for a variant whose pipeline stopped, a row with the reason in ``error``, its
     checks failed and no figures (the other variants go on)."""
@@ -377,7 +384,7 @@ def sweep(patient_folder, chosen: list[Variant], settings: pipeline.Settings, fo
                      if not row["error"] else f"stopped: {row['error']}"), flush=True)
 
     if workers > 1 and len(jobs) > 1:
-        with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
+        with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"), initializer=_one_thread) as pool:
             for row in pool.map(_run_one, jobs):
                 done(row)
     else:
