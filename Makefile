@@ -111,11 +111,12 @@ $(RUN)/%.ipynb: notebooks/%.ipynb $(SOURCES) $(PARAMS) $(STAMP) $(KERNEL) Makefi
 # read nothing of the others; they only wait for chapter 1 (its carving keeps both cores busy) and then run beside
 # chapter 2, which uses one core. On the paper profile the sweep (7) runs two variants at a time and waits for
 # chapter 6, so that no other chapter's timings are measured beside its two processes; on the others it runs beside 5, 6.
+# The paper book's sweep runs on the converged profile (book.sweep_profile), whose mesh chapter 5 builds: it reads 5.
 READS_02 := 01
 READS_03 := 01 02
 READS_05 := 01 02 03
 READS_06 := 01 02 03 05
-READS_07 := 01 02 03
+READS_07 := 01 02 03 $(if $(filter paper,$(PROFILE)),05)
 AFTER_00 := 01
 AFTER_04 := 01
 AFTER_07 := $(if $(filter paper,$(PROFILE)),06)

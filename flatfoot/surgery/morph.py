@@ -186,7 +186,10 @@ def _report(mesh: VolumeMesh, u: np.ndarray, ratio: np.ndarray, p: MorphParams, 
     out = out or mesh
     same_plantar = (len(out.node_sets["plantar"]) == len(mesh.node_sets["plantar"])
                     and bool(np.all(out.node_sets["plantar"] == mesh.node_sets["plantar"])))
-    return {"method": "morph", "osteotomy": cut.operation, "blend_mm": p.blend_mm, "steps": p.steps,
+    turn = float(np.degrees(cut.angle_rad)) if cut.translation_mm is None else 0.0
+    shift = float(np.linalg.norm(cut.translation_mm)) if cut.translation_mm is not None else 0.0
+    return {"method": "morph", "osteotomy": cut.operation, "turn_deg": turn, "shift_mm": shift,
+            "blend_mm": p.blend_mm, "steps": p.steps,
             "reused_node_fraction": 1.0, "moved_node_fraction": float((d > 1e-9).mean()),
             "max_displacement_mm": float(d.max()), "min_volume_ratio": float(ratio.min()),
             "max_volume_ratio": float(ratio.max()), "n_plantar_nodes": int(len(out.node_sets["plantar"])),

@@ -119,7 +119,7 @@ def test_notebooks_run_on_ci_profile(patient, patient_id, tmp_path):
     # only, which also checks the deformable contact against Hertz (issue 34; the suite's time)
     chapters = NOTEBOOKS if patient_id == "phantom" else [nb for nb in NOTEBOOKS if nb != "04_fe_formulation"]
     extra = [] if patient_id == "phantom" else [
-        "NB_ARGS=-y '{profile_overrides: {book: {surgery_variants: [none], converged_profile: \"\"}, "
+        "NB_ARGS=-y '{profile_overrides: {book: {surgery_variants: [none, sham], converged_profile: \"\"}, "
         "surgery: {noise_runs: 0}}}'",
         "NOTEBOOKS=" + " ".join(f"notebooks/{nb}.ipynb" for nb in chapters)]
     run = make("execute", "PROFILE=ci", f"PATIENT={patient}", *extra)
@@ -190,7 +190,7 @@ def test_notebooks_run_on_ci_profile(patient, patient_id, tmp_path):
     assert sp["flatfoot_force_balance_error_pct"] <= 0.5 and sp["flatfoot_reaction_balance_error_pct"] <= 0.5
     assert sp["flatfoot_kinetic_decays"] is True and sp["n_stabiliser_groups"] >= 4
     # the sweep: every variant meshes, solves and keeps the physics checks; no surgery is step 2's flatfoot
-    ran = ["none", "sham", "lcl_8"] if patient_id == "phantom" else ["none"]
+    ran = ["none", "sham", "lcl_8"] if patient_id == "phantom" else ["none", "sham"]
     noise = 2 if patient_id == "phantom" else 0
     assert sp["n_variants"] == len(ran) and sp["n_variants_checks_pass"] == len(ran)
     assert sp["operations_built"] is (patient_id == "phantom") and sp["n_trends_tested"] >= (patient_id == "phantom")
@@ -201,8 +201,8 @@ def test_notebooks_run_on_ci_profile(patient, patient_id, tmp_path):
     assert sp["best_variant"] == ("lcl_8" if patient_id == "phantom" else "none")
     assert (root / sp["sweep_table"]).read_text().count("\n") == 1 + len(ran) + noise
     assert sp["n_noise_runs"] == noise and sp["sweep_profile"] == "ci"
-    if patient_id == "phantom":  # issue 35: the sham is the identity, the operation a morph of the unoperated foot
-        assert sp["sham_vs_none_max_change_pct"] == 0.0
+    assert sp["sham_vs_none_max_change_pct"] == 0.0  # issue 35: the sham is the unoperated foot, to the last bit
+    if patient_id == "phantom":  # an operation is a morph of the unoperated foot: every node and structure kept
         assert sp["reused_node_fraction"] == 1.0 and sp["reused_structure_fraction"] == 1.0
         assert 0 < sp["noise_band_peak_pressure_pct"] < 1.0 and sp["n_trends_tested"] >= 3
     s = summary(patient_id, "00_patient")
