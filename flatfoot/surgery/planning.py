@@ -22,20 +22,18 @@ from __future__ import annotations
 
 import json
 import time
-from concurrent.futures import ProcessPoolExecutor
 from contextlib import contextmanager
 from dataclasses import dataclass, replace
-from multiprocessing import get_context
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 from scipy.spatial import cKDTree
-from threadpoolctl import threadpool_limits
 
 from flatfoot import pipeline, standing
 from flatfoot.fe import assembly, integrate
 from flatfoot.geometry import levelset
+from flatfoot.interfaces import cluster
 from flatfoot.io import atomic, paths
 from flatfoot.mesh import containers, volume_io
 from flatfoot.patient import frame, load_patient
@@ -344,50 +342,50 @@ def run_variant(patient_folder, variant: Variant, settings: pipeline.Settings, f
     return row
 
 
-def _one_thread() -> None:
-    """A sweep worker's start: BLAS and PARDISO on one thread, so that the workers share the cores instead of each
-    starting a thread per core."""
-    threadpool_limits(1)
-
-
 def _run_one(args) -> dict:
     """:func:`run_variant`, or for a variant whose pipeline stopped, a row with the reason in ``error``, its
     checks failed and no figures (the other variants go on)."""
     try:
         return run_variant(*args)
     except VariantError as exc:
-        v = args[1]
-        return {"variant": v.name, "operation": v.operation, "size_mm": v.size_mm, "label": v.label,
-                "error": str(exc), "checks_pass": False, "n_nodes": 0, "time_total_s": float("nan")}
+        return _stopped(args[1], str(exc))
+
+
+def _stopped(v: Variant, error: str) -> dict:
+    return {"variant": v.name, "operation": v.operation, "size_mm": v.size_mm, "label": v.label, "error": error,
+            "checks_pass": False, "n_nodes": 0, "time_total_s": float("nan")}
 
 
 def sweep(patient_folder, chosen: list[Variant], settings: pipeline.Settings, folder, reuse=None, workers: int = 1,
-          progress: bool = True, params: SweepParams | None = None) -> pd.DataFrame:
-    """:func:`run_variant` for each variant and then each noise run (:func:`noise_variants`), ``workers`` at a
-    time in separate processes; one row per variant, in the order given, the noise runs last. ``reuse``: the
-    unoperated foot's build (see :func:`run_variant`). A variant whose pipeline stops is a row with the reason in
-    ``error`` (and NaN figures), not the end of the sweep."""
+          progress: bool = True, params: SweepParams | None = None, scheduler: str = "") -> pd.DataFrame:
+    """:func:`run_variant` for each variant and then each noise run (:func:`noise_variants`), as tasks of one
+    :class:`~flatfoot.interfaces.cluster.Executor` (``workers`` local worker processes, or the cluster at
+    ``scheduler``; one worker and no address: in this process); one row per variant, in the order given, the noise
+    runs last. ``reuse``: the unoperated foot's build (see :func:`run_variant`). A variant whose pipeline stops is a
+    row with the reason in ``error`` (and NaN figures), not the end of the sweep. The table's ``attrs`` hold the
+    executor's ``executor`` name and ``n_workers``."""
     params = params or SweepParams()
     folder = Path(folder)
     chosen = list(chosen) + noise_variants(params)
     if workers > 1 and len(chosen) > 1:  # the variants already share the cores: each carves and simplifies in one
         settings = replace(settings, surface=replace(settings.surface, carve_workers=1, simplify_workers=1))
     jobs = [(patient_folder, v, settings, folder / v.name, reuse, False, params) for v in chosen]
+    by_name = {v.name: v for v in chosen}
     t0 = time.perf_counter()
-    rows = {}
 
-    def done(row):
-        rows[row["variant"]] = row
+    def row_of(key, out):
+        return _stopped(by_name[key], f"{by_name[key].label}: {out.error}") if isinstance(out, cluster.Failure) \
+            else out
+
+    def done(key, out):
+        row = row_of(key, out)
         if progress:
             print(f"[sweep {time.perf_counter() - t0:6.0f} s] {row['variant']}: "
                   + (f"{row['time_total_s']:.0f} s, {row['n_nodes']:,} nodes, checks pass: {row['checks_pass']}"
                      if not row["error"] else f"stopped: {row['error']}"), flush=True)
 
-    if workers > 1 and len(jobs) > 1:
-        with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"), initializer=_one_thread) as pool:
-            for row in pool.map(_run_one, jobs):
-                done(row)
-    else:
-        for job in jobs:
-            done(_run_one(job))
-    return pd.DataFrame([rows[v.name] for v in chosen]).set_index("variant")
+    with cluster.Executor(workers if len(jobs) > 1 else 1, scheduler, progress=progress, label="sweep") as ex:
+        out = ex.map(_run_one, jobs, keys=[v.name for v in chosen], on_done=done)
+        table = pd.DataFrame([row_of(v.name, o) for v, o in zip(chosen, out)]).set_index("variant")
+        table.attrs.update(executor=ex.name, n_workers=ex.n_workers)
+    return table

@@ -55,7 +55,7 @@ SUMMARY_KEYS = {
         "sweep_table", "none_peak_pressure_kPa", "none_joint_von_mises_mean_kPa", "none_checks_pass",
         "sham_vs_none_max_change_pct", "n_noise_runs", "noise_band_peak_pressure_pct", "noise_band_joint_stress_pct",
         "reused_node_fraction", "reused_structure_fraction", "n_effects_beyond_noise", "n_trends_within_noise",
-        "sweep_time_s", "sweep_profile", "best_variant_beyond_noise"},
+        "sweep_time_s", "sweep_profile", "best_variant_beyond_noise", "executor", "n_workers"},
     "04_fe_formulation": {"K_vs_skfem_rel_diff", "patch_test_max_error", "bar_rel_error", "csm_decay_max_deviation",
                           "hertz_radius_rel_error", "hertz_peak_rel_error", "locking_benchmark_rel_error",
                           "locking_benchmark_rel_error_linear_tet", "tilted_block_pressure_spread",
@@ -201,6 +201,7 @@ def test_notebooks_run_on_ci_profile(patient, patient_id, tmp_path):
     assert sp["best_variant"] == ("lcl_8" if patient_id == "phantom" else "none")
     assert (root / sp["sweep_table"]).read_text().count("\n") == 1 + len(ran) + noise
     assert sp["n_noise_runs"] == noise and sp["sweep_profile"] == "ci"
+    assert sp["executor"] == "serial" and sp["n_workers"] == 1  # ci.yaml: one worker, in the kernel
     assert sp["sham_vs_none_max_change_pct"] == 0.0  # issue 35: the sham is the unoperated foot, to the last bit
     if patient_id == "phantom":  # an operation is a morph of the unoperated foot: every node and structure kept
         assert sp["reused_node_fraction"] == 1.0 and sp["reused_structure_fraction"] == 1.0
