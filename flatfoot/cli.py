@@ -10,7 +10,7 @@ import json
 import sys
 from pathlib import Path
 
-from flatfoot import config, pipeline, reproducibility, standing
+from flatfoot import cohort, config, pipeline, reproducibility, standing
 from flatfoot.bench import main as bench_main
 from flatfoot.book_checks import (
     copy_for_book,
@@ -19,6 +19,7 @@ from flatfoot.book_checks import (
     machine_path_problems,
     stripped_problems,
 )
+from flatfoot.interfaces import cluster
 from flatfoot.io import atomic, datasets, paths
 from flatfoot.patient import PatientError, load_patient
 from flatfoot.patient.phantom import write_phantom
@@ -119,6 +120,25 @@ def _run(args) -> int:
     return 0
 
 
+def _cohort(args) -> int:
+    """Every patient × variant through chapters 1–3 and the variant's standing, as tasks of one executor; the table
+    and its figure in ``<build root>/cohort/``; a finished task is not run again."""
+    profile = config.load_profile(args.profile)
+    root = pipeline.build_root(profile.name, args.build)
+    variants = [v for v in args.variants.split(",") if v]
+    print(f"flatfoot cohort: {len(args.patients)} patient(s) × {len(variants)} variant(s), profile {profile.name}, "
+          f"outputs under {root}", flush=True)
+    table = cohort.run(args.patients, variants, profile.settings(), root, profile.surgery,
+                       workers=args.workers, scheduler=args.scheduler or profile.book.scheduler)
+    out = root / "cohort"
+    atomic.write_text(out / "cohort.csv", table.to_csv(index=False))
+    cohort.figure(table, out / "cohort.png")
+    print(table.to_string(index=False, max_colwidth=60))
+    print(f"{table.attrs['n_tasks_run']} of {table.attrs['n_tasks']} tasks run ({table.attrs['executor']}, "
+          f"{table.attrs['n_workers']} workers); table {out / 'cohort.csv'}, figure {out / 'cohort.png'}")
+    return 0 if not table.error.astype(bool).any() else 1
+
+
 def _export_febio(args) -> int:
     """The static standing case of a run folder (``build/runs/<patient>``, or ``build/<profile>/runs/<patient>``)
     as an FEBio 4.0 file, from the chapters' saved outputs (chapters 1–3) and the profile's standing choices."""
@@ -189,6 +209,15 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--until", choices=pipeline.STAGES, default="standing", help="the last stage to run")
     p.add_argument("--build", help="the build folder (default build/; other profiles under build/<profile>/)")
     p.set_defaults(run=_run)
+    p = sub.add_parser("cohort", help="run patients × surgical variants as tasks of a Dask cluster (local by default)")
+    p.add_argument("patients", nargs="+", help="patient folders")
+    p.add_argument("--variants", default="none", help="comma-separated names of data/surgical_variants.csv")
+    p.add_argument("--profile", default="ci", help="params/<profile>.yaml, or a YAML file's path")
+    p.add_argument("--workers", type=int, default=2, help="local worker processes (1: in this process)")
+    p.add_argument("--scheduler", default="", help="a running Dask scheduler, e.g. tcp://host:8786 (default: "
+                                                   "DASK_SCHEDULER_ADDRESS if set, else a local cluster)")
+    p.add_argument("--build", help="the build folder (default build/; other profiles under build/<profile>/)")
+    p.set_defaults(run=_cohort)
     p = sub.add_parser("export-febio", help="write a run's standing case as an FEBio 4.0 input file")
     p.add_argument("run_dir", help="a run folder: build/runs/<patient> (or build/<profile>/runs/<patient>)")
     p.add_argument("-o", "--out", required=True, help="the .feb file to write")
@@ -201,7 +230,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return args.run(args)
     except (PatientError, datasets.DatasetError, config.ProfileError, pipeline.StageMissing,
-            febio.FebioExportError) as err:
+            febio.FebioExportError, cluster.ClusterError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
 

@@ -351,6 +351,12 @@ def _run_one(args) -> dict:
         return _stopped(args[1], str(exc))
 
 
+def one_process(settings: pipeline.Settings) -> pipeline.Settings:
+    """``settings`` with chapter 1's carving and simplification in one process: for tasks that already share the
+    cores (and Dask's worker processes, which may not start their own)."""
+    return replace(settings, surface=replace(settings.surface, carve_workers=1, simplify_workers=1))
+
+
 def _stopped(v: Variant, error: str) -> dict:
     return {"variant": v.name, "operation": v.operation, "size_mm": v.size_mm, "label": v.label, "error": error,
             "checks_pass": False, "n_nodes": 0, "time_total_s": float("nan")}
@@ -367,9 +373,6 @@ def sweep(patient_folder, chosen: list[Variant], settings: pipeline.Settings, fo
     params = params or SweepParams()
     folder = Path(folder)
     chosen = list(chosen) + noise_variants(params)
-    if workers > 1 and len(chosen) > 1:  # the variants already share the cores: each carves and simplifies in one
-        settings = replace(settings, surface=replace(settings.surface, carve_workers=1, simplify_workers=1))
-    jobs = [(patient_folder, v, settings, folder / v.name, reuse, False, params) for v in chosen]
     by_name = {v.name: v for v in chosen}
     t0 = time.perf_counter()
 
@@ -384,7 +387,10 @@ def sweep(patient_folder, chosen: list[Variant], settings: pipeline.Settings, fo
                   + (f"{row['time_total_s']:.0f} s, {row['n_nodes']:,} nodes, checks pass: {row['checks_pass']}"
                      if not row["error"] else f"stopped: {row['error']}"), flush=True)
 
-    with cluster.Executor(workers if len(jobs) > 1 else 1, scheduler, progress=progress, label="sweep") as ex:
+    with cluster.Executor(workers if len(chosen) > 1 else 1, scheduler, progress=progress, label="sweep") as ex:
+        if ex.name != "serial":  # the variants share the workers
+            settings = one_process(settings)
+        jobs = [(patient_folder, v, settings, folder / v.name, reuse, False, params) for v in chosen]
         out = ex.map(_run_one, jobs, keys=[v.name for v in chosen], on_done=done)
         table = pd.DataFrame([row_of(v.name, o) for v, o in zip(chosen, out)]).set_index("variant")
         table.attrs.update(executor=ex.name, n_workers=ex.n_workers)

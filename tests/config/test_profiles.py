@@ -35,7 +35,8 @@ def test_a_changed_default_breaks_the_agreement(tmp_path):
 def test_every_profile_of_the_project_loads_and_the_ci_profile_is_smaller():
     ci, paper = config.load_profile("ci"), config.load_profile("paper")
     assert ci.name == "ci" and ci.surface.surface_node_budget < paper.surface.surface_node_budget
-    assert ci.book.surgery_variants == ("none", "sham", "lcl_8") and isinstance(ci.book.convergence_max_volume_mm3, tuple)
+    assert ci.book.surgery_variants == ("none", "sham", "lcl_8")
+    assert isinstance(ci.book.convergence_max_volume_mm3, tuple)
     assert ci.standing == paper.standing  # the ci profile changes sizes, not the physics
 
 
