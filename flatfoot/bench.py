@@ -262,7 +262,7 @@ def main(profile: str = "paper", sizes: tuple[str, ...] = ("paper", "10x")) -> i
         print("… the articulated foot", file=sys.stderr, flush=True)
         rows += bench_articulated.rows()
     print("… the surgical sweep", file=sys.stderr, flush=True)
-    rows += bench_sweep.rows(profile)
+    rows += bench_sweep.rows(profile, serial_too=True)
     sweep_profile = config.load_profile(profile).book.sweep_profile
     if sweep_profile and sweep_profile != profile:
         rows += bench_sweep.rows(sweep_profile)

@@ -14,9 +14,11 @@ from flatfoot.surgery import planning
 TARGET_S = "≤ 360"  #: issue 35: the 8-variant sweep on the default foot, 2 cores (the remeshing sweep: 14 min)
 
 
-def rows(profile: str = "paper", patient_id: str = "bodyparts3d_right_foot") -> list[tuple[str, str, str]]:
+def rows(profile: str = "paper", patient_id: str = "bodyparts3d_right_foot", serial_too: bool = False
+         ) -> list[tuple[str, str, str]]:
     """(label, value, target) rows for the sweep on ``profile``'s mesh (its chapters 1–2 those of the paper book
-    when it shares their settings); needs the chapters run (``make book``)."""
+    when it shares their settings), with the profile's ``sweep_workers`` (Dask workers) and, with ``serial_too``,
+    on one worker (in this process) for the speed-up; needs the chapters run (``make book``)."""
     cfg = config.load_profile(profile)
     root = pipeline.build_root(cfg.name)
     shared = pipeline.build_root("paper") if (cfg.surface, cfg.connective) == (
@@ -26,13 +28,22 @@ def rows(profile: str = "paper", patient_id: str = "bodyparts3d_right_foot") -> 
     chosen = [v for v in planning.variants() if v.name in cfg.book.surgery_variants]
     params = replace(cfg.surgery, noise_runs=0)  # the variants alone (the chapter adds its noise runs)
     reuse = {"surfaces": shared, "connective": shared, "mesh": root}
-    with tempfile.TemporaryDirectory() as tmp:
-        t0 = time.perf_counter()
-        table = planning.sweep(paths.DATA / "patients" / patient_id, chosen, cfg.settings(), tmp, reuse=reuse,
-                               workers=cfg.book.sweep_workers, progress=False, params=params)
-        wall = time.perf_counter() - t0
+    def timed(workers):
+        with tempfile.TemporaryDirectory() as tmp:
+            t0 = time.perf_counter()
+            table = planning.sweep(paths.DATA / "patients" / patient_id, chosen, cfg.settings(), tmp, reuse=reuse,
+                                   workers=workers, progress=False, params=params)
+            return time.perf_counter() - t0, table
+
+    wall, table = timed(cfg.book.sweep_workers)
     ok = int(table.checks_pass.astype(bool).sum())
-    pre = f"surgical sweep, {cfg.name}, {patient_id}: {len(chosen)} variants, {cfg.book.sweep_workers} workers"
-    return [(f"{pre}, {params.method} (s)", f"{wall:.0f}", TARGET_S),
-            (f"{pre}: one variant, mean of its own time (s)", f"{table.time_total_s.mean():.1f}",
-             f"{ok} of {len(table)} pass their checks")]
+    pre = f"surgical sweep, {cfg.name}, {patient_id}: {len(chosen)} variants"
+    out = [(f"{pre}, {cfg.book.sweep_workers} workers ({table.attrs['executor']}), {params.method} (s)", f"{wall:.0f}",
+            TARGET_S),
+           (f"{pre}: one variant, mean of its own time (s)", f"{table.time_total_s.mean():.1f}",
+            f"{ok} of {len(table)} pass their checks")]
+    if serial_too and cfg.book.sweep_workers > 1:
+        one, _ = timed(1)
+        out.append((f"{pre}, 1 worker (in this process) (s)", f"{one:.0f}",
+                    f"speed-up on {cfg.book.sweep_workers} workers ×{one / wall:.2f}"))
+    return out
