@@ -154,6 +154,9 @@ class LCLParams:
     graft_mm: float = 8.0  #: opening of the osteotomy at the calcaneus's lateral cortex (the graft's length there)
     cut_from_front_mm: float = 15.0  #: the cut lies this far behind the calcaneus's anterior end (Evans: 1–1.5 cm)
     skin_blend_mm: float = 20.0  #: the skin turns with the forefoot over this length around the cut
+    #: the turning axis passes through ``talar_head`` (:func:`talar_head_centre`, issue 35) or ``distal_fifth``
+    #: (the centroid of the talus's distal fifth: the first stage's pivot, which drives the navicular into the talus)
+    pivot: str = "talar_head"
 
 
 #: Bones that stay with the hindfoot in an LCL; every other one turns with the forefoot.
@@ -201,7 +204,10 @@ def _lcl_cut(bones: dict[str, trimesh.Trimesh], axes: FootAxes, p: LCLParams):
     posterior = manifold.keep_below(calc, axes.long, offset)
     anterior = manifold.keep_below(calc, -axes.long, -offset)
     section = np.asarray(posterior.vertices)[np.abs(posterior.vertices @ axes.long - offset) < 1e-6]
-    head = talar_head_centre(bones, axes)
+    if p.pivot not in ("talar_head", "distal_fifth"):
+        raise ValueError(f"LCL pivot {p.pivot!r}: use 'talar_head' or 'distal_fifth'")
+    head = talar_head_centre(bones, axes) if p.pivot == "talar_head" else \
+        axes.to_world(bone_axis(axes, bones["talus"])[1])
     lateral = section[np.argmin((section - head) @ axes.medial)]  # the cut's lateral cortex
     arm = float(np.linalg.norm(((lateral - head) - ((lateral - head) @ axes.up) * axes.up)))
     angle = float(2 * np.arcsin(min(p.graft_mm / (2 * arm), 1.0)))  # the chord at the lateral cortex = graft_mm

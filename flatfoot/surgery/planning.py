@@ -122,11 +122,11 @@ def variants(path=None) -> list[Variant]:
     return [Variant(r.name, r.operation, float(r.size_mm), r.label) for r in tab.itertuples()]
 
 
-def edit_for(variant: Variant):
+def edit_for(variant: Variant, lcl_pivot: str = "talar_head"):
     """The geometry edit of ``variant`` for :func:`surfaces.prepare_surfaces` (None for no surgery): the operation
     in the plantar frame of the repaired segments, the joined calcaneus rebuilt as the level set of its signed
     distance on a grid of half its mean edge length (its cut faces are slivers and steps, which simplification
-    cannot always keep untangled)."""
+    cannot always keep untangled). ``lcl_pivot``: :class:`~flatfoot.surgery.edits.LCLParams`'s ``pivot``."""
     if variant.operation == "none":
         return None
 
@@ -136,7 +136,8 @@ def edit_for(variant: Variant):
             shift = 0.0 if variant.operation == "sham" else variant.size_mm
             bones, new_skin, rep = surgery.mco(segs, skin, axes, surgery.MCOParams(shift_mm=shift))
         else:
-            bones, new_skin, rep = surgery.lcl(segs, skin, axes, surgery.LCLParams(graft_mm=variant.size_mm))
+            bones, new_skin, rep = surgery.lcl(segs, skin, axes, surgery.LCLParams(graft_mm=variant.size_mm,
+                                                                                    pivot=lcl_pivot))
         spacing = 0.5 * float(segs["calcaneus"].edges_unique_length.mean())
         bones["calcaneus"] = levelset.rebuild(bones["calcaneus"], spacing)
         rep = {k: (np.asarray(v).tolist() if isinstance(v, np.ndarray) else float(v) if isinstance(v, np.floating)

@@ -106,7 +106,9 @@ def test_make_runs_each_chapter_after_every_chapter_it_reads():
         assert all(c < nb.stem[:2] for c in normal)  # data flows one way
     assert prereq["05"][0] == {"01", "02", "03"} and prereq["04"] == prereq["00"] == (set(), {"01"})
     # the paper sweep's two processes start only after chapter 6, so no other chapter is timed beside them
-    assert _make_prerequisites("paper")["07"] == ({"01", "02", "03"}, {"06"}) and prereq["07"][1] == set()
+    # and its sweep profile's mesh (the converged one) is built by chapter 5
+    assert _make_prerequisites("paper")["07"] == ({"01", "02", "03", "05"}, {"06"})
+    assert prereq["07"] == ({"01", "02", "03"}, set())
 
 
 def test_busy_time_is_the_union_of_the_runs():

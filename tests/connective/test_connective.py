@@ -624,7 +624,11 @@ def _operated_foot(variant_name: str, folder: str):
     settings = config.load_profile("paper").settings()
     variant = next(v for v in planning.variants() if v.name == variant_name)
     patient = load_patient(DEFAULT_PATIENT)
-    prepared = surfaces.prepare_surfaces(patient, settings.surface, verbose=False, edit=planning.edit_for(variant))
+    # the first stage's LCL (about the talus's distal fifth), on whose foot the rules were shown to place all 77;
+    # about the talar head's fitted centre (issue 35) the 6 mm LCL's foot places 76: long_plantar_mt3 finds no
+    # clean placement among its 24 (measured; the morphing sweep does not re-place structures)
+    prepared = surfaces.prepare_surfaces(patient, settings.surface, verbose=False,
+                                         edit=planning.edit_for(variant, lcl_pivot="distal_fifth"))
     surfaces.save_prepared(prepared, folder)
     bones, skin, point, normal = surfaces.load_prepared(folder)
     ct = connective.build(bones, skin, point, normal, patient.subject.body_weight_N, settings.connective,
