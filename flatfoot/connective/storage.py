@@ -14,8 +14,9 @@ from flatfoot.io import atomic, surface_io
 
 def save(ct: ConnectiveTissue, folder, forces_N: dict[str, float] | None = None) -> dict:
     """Write each structure (``structures/<name>.ply``, double precision), the table (``structures.csv``), the
-    attachment patches as bone face indices (``attachments.json``) and the tendon loading data (``tendons.json``:
-    end-face vertex indices, pull direction, force in N) to ``folder``."""
+    attachment patches as bone face indices (``attachments.json``), the tendon loading data (``tendons.json``:
+    end-face vertex indices, pull direction, force in N) and what could not be placed or was placed by lifting
+    another (``placement.json``) to ``folder``."""
     folder = Path(folder)
     paths_ = surface_io.write_surfaces(folder / "structures", {n: s.mesh for n, s in ct.structures.items()})
     atomic.write_text(folder / "structures.csv", ct.table.round(9).to_csv(float_format="%.6g"))
@@ -27,6 +28,9 @@ def save(ct: ConnectiveTissue, folder, forces_N: dict[str, float] | None = None)
                    "force_N": None if forces_N is None else round(float(forces_N[n]), 9)}
                for n, s in ct.structures.items() if s.kind == "tendon"}
     atomic.write_text(folder / "tendons.json", json.dumps(tendons, indent=1) + "\n")
+    placement = {"failed": ", ".join(ct.summary.get("failed", [])) or "none",
+                 "swapped": ", ".join(ct.summary.get("swaps", {})) or "none"}
+    atomic.write_text(folder / "placement.json", json.dumps(placement, indent=1) + "\n")
     return paths_
 
 

@@ -269,7 +269,11 @@ def _unoperated(p, reuse):
     s = pipeline.load_stage(p, "surfaces", roots["surfaces"])
     c = pipeline.load_stage(p, "connective", roots["connective"])
     mesh = pipeline.load_stage(p, "mesh", roots["mesh"])
-    ch2 = json.loads((pipeline.stage_dir(p, "connective", roots["connective"]) / "summary.json").read_text())
+    folder = pipeline.stage_dir(p, "connective", roots["connective"])
+    if (folder / "placement.json").is_file():  # the stage's own record
+        placed = json.loads((folder / "placement.json").read_text())
+        return s, c, mesh, placed["failed"], placed["swapped"]
+    ch2 = json.loads((folder / "summary.json").read_text())  # a build from before placement.json: the chapter's
     return s, c, mesh, ch2.get("failed_structures", ""), ch2.get("swapped_structures", "")
 
 
