@@ -21,12 +21,17 @@ import os
 import sys
 from dataclasses import dataclass
 
+import dask
 from distributed import Client, LocalCluster, as_completed
 from tqdm import tqdm
 
 ENV_ADDRESS = "DASK_SCHEDULER_ADDRESS"
 #: the workers' environment: one thread per worker for every numerical library
 ONE_THREAD = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
+#: the worker's own statistical profiler (a stack sample every 10 ms) and GIL monitor (every 1 ms) off: with them, two
+#: variants of the default foot ran 17.6 and 18.6 s in two workers against 11.6 and 13.3 s in a process pool of two
+#: (one run); without, 16.8 and 17.2 s against 15.9 and 16.7 s (another run)
+QUIET = {"distributed.worker.profile.enabled": False, "distributed.admin.system-monitor.gil.enabled": False}
 
 
 class ClusterError(RuntimeError):
@@ -91,8 +96,9 @@ class Executor:
                                    f"scheduler`) or give no address (and unset {ENV_ADDRESS}) for a local "
                                    "cluster") from None
         elif self.workers > 1:
-            self.cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1, processes=True,
-                                        dashboard_address=None, env=ONE_THREAD, silence_logs=logging.ERROR)
+            with dask.config.set(QUIET):
+                self.cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1, processes=True,
+                                            dashboard_address=None, env=ONE_THREAD, silence_logs=logging.ERROR)
             self.client = Client(self.cluster)
         if self.client is not None:
             self.name = "dask.distributed"

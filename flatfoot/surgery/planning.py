@@ -382,8 +382,8 @@ def sweep(patient_folder, chosen: list[Variant], settings: pipeline.Settings, fo
     t0 = time.perf_counter()
 
     def row_of(key, out):
-        return _stopped(by_name[key], f"{by_name[key].label}: {out.error}") if isinstance(out, cluster.Failure) \
-            else out
+        v = by_name[key.removeprefix("variant-")]
+        return _stopped(v, f"{v.label}: {out.error}") if isinstance(out, cluster.Failure) else out
 
     def done(key, out):
         row = row_of(key, out)
@@ -396,7 +396,10 @@ def sweep(patient_folder, chosen: list[Variant], settings: pipeline.Settings, fo
         if ex.name != "serial":  # the variants share the workers
             settings = one_process(settings)
         jobs = [(patient_folder, v, settings, folder / v.name, reuse, False, params) for v in chosen]
-        out = ex.map(_run_one, jobs, keys=[v.name for v in chosen], on_done=done)
-        table = pd.DataFrame([row_of(v.name, o) for v, o in zip(chosen, out)]).set_index("variant")
+        # one key prefix: one task group, which the scheduler queues and hands out as workers free up (a group per
+        # operation was assigned up front: on 2 workers the last two variants ran one after the other)
+        keys = [f"variant-{v.name}" for v in chosen]
+        out = ex.map(_run_one, jobs, keys=keys, on_done=done)
+        table = pd.DataFrame([row_of(k, o) for k, o in zip(keys, out)]).set_index("variant")
         table.attrs.update(executor=ex.name, n_workers=ex.n_workers)
     return table
