@@ -10,5 +10,6 @@ chapters:
   - file: executed/06_validation
   - file: executed/07_surgical_planning
   - file: patients
+  - file: cohorts
   - file: api
   - file: benchmarks
