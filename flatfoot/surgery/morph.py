@@ -29,6 +29,7 @@ from flatfoot.fe import assembly, solvers
 from flatfoot.mesh import node_sets
 from flatfoot.mesh.containers import VolumeMesh
 from flatfoot.mesh.heal import face_neighbours
+from flatfoot.surgery import arch
 from flatfoot.surgery.edits import Osteotomy
 
 
@@ -196,17 +197,7 @@ def _report(mesh: VolumeMesh, u: np.ndarray, ratio: np.ndarray, p: MorphParams, 
             "plantar_set_unchanged": same_plantar}
 
 
-def move_bones(bones: dict[str, trimesh.Trimesh], mesh: VolumeMesh, m: Morphed, tol_mm: float = 1e-6
-               ) -> dict[str, trimesh.Trimesh]:
+def move_bones(bones: dict[str, trimesh.Trimesh], mesh: VolumeMesh, m: Morphed) -> dict[str, trimesh.Trimesh]:
     """The bone surfaces (chapter 1's, whose vertices are nodes of ``mesh``) moved as the morph ``m`` moved those
-    nodes; a bone that did not move is the same object. Raises if a vertex is not a node of the mesh."""
-    tree = cKDTree(mesh.nodes_mm)
-    out = {}
-    for name, b in bones.items():
-        d, k = tree.query(b.vertices)
-        if d.max() > tol_mm:
-            raise ValueError(f"bone '{name}': a vertex lies {d.max():.3g} mm from the nearest mesh node; its surface "
-                             "is not the one this mesh was built on")
-        u = m.displacement_mm[k]
-        out[name] = b if not u.any() else trimesh.Trimesh(np.asarray(b.vertices) + u, b.faces, process=False)
-    return out
+    nodes (:func:`flatfoot.surgery.arch.loaded`, which refuses a vertex that is not a node of the mesh)."""
+    return arch.loaded(bones, mesh.nodes_mm, m.displacement_mm)

@@ -118,9 +118,10 @@ def test_the_bone_surfaces_move_with_their_nodes_and_a_foreign_surface_is_refuse
     t = np.array([0.0, 1.5, 0.0])
     m = morph.morph(mesh, _slide(t), UP, NODE_PARAMS, params=morph.MorphParams(joint_reach_mm=0.0))
     moved = morph.move_bones(bones, mesh, m)
-    assert moved["calcaneus"] is bones["calcaneus"] and moved["tibia"] is bones["tibia"]
+    for name in ("calcaneus", "tibia"):  # the bones that stay, to the last bit
+        assert np.array_equal(moved[name].vertices, bones[name].vertices)
     assert np.allclose(moved["navicular"].vertices - bones["navicular"].vertices, t, atol=1e-12)
-    with pytest.raises(ValueError, match="'talus'.*not the one this mesh"):
+    with pytest.raises(ValueError, match="'talus'.*do not belong together"):
         morph.move_bones({"talus": trimesh.creation.icosphere(radius=3.0)}, mesh, m)
 
 
