@@ -14,8 +14,9 @@ length, and a sham: the MCO with no shift, the control), or a noise run (:func:`
 
 Either way chapter 5's standing then runs on the flatfoot (:func:`ptt_params`). Each variant gives one row of
 figures (:func:`variant_figures`): plantar pressure, medial / lateral forefoot share, midfoot contact, arch
-metrics and the stress in the talonavicular joint region (:func:`joint_stress`). :func:`best_variant` picks one by a
-stated criterion.
+metrics, the stress in the talonavicular joint region (:func:`joint_stress`) and the plantar fascia's strain
+(:func:`fascia_strain`); :mod:`flatfoot.surgery.effects` weighs them against the noise runs and picks the best
+variant by a stated criterion.
 """
 
 from __future__ import annotations
