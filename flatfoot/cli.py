@@ -37,7 +37,7 @@ def _check_patient(args) -> int:
 def _inputs_digest(args) -> int:
     """Write a digest of everything the patient's results depend on; the file changes only if the inputs do."""
     patient = load_patient(args.folder)
-    lines = [f"{datasets.sha256(f)}  {f}" for f in patient.input_files()]
+    lines = [f"{sha}  {f}" for f, sha in patient.input_hashes()]
     text = "\n".join(lines) + "\n"
     out = Path(args.out)
     if not out.is_file() or out.read_text() != text:

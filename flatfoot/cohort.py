@@ -31,8 +31,8 @@ import pandas as pd  # noqa: E402
 
 from flatfoot import __version__, pipeline  # noqa: E402
 from flatfoot.interfaces import cluster  # noqa: E402
-from flatfoot.io import atomic, datasets  # noqa: E402
-from flatfoot.patient import load_patient  # noqa: E402
+from flatfoot.io import atomic  # noqa: E402
+from flatfoot.patient import Patient, load_patient  # noqa: E402
 from flatfoot.surgery import planning  # noqa: E402
 
 MARKER = ".cohort.json"
@@ -53,13 +53,12 @@ def _settings_of(settings: pipeline.Settings, stage: str) -> dict:
     raise ValueError(f"unknown stage {stage!r}")
 
 
-def task_key(patient_folder, what: str, depends: dict, upstream: str = "") -> str:
+def task_key(patient: Patient, what: str, depends: dict, upstream: str = "") -> str:
     """The key of a task: SHA-256 over the patient's input files' contents, ``what`` it is, the settings
     ``depends`` on, the upstream task's key and the package version."""
-    p = load_patient(patient_folder)
     h = hashlib.sha256()
-    for f in p.input_files():
-        h.update(f"{Path(f).name}:{datasets.sha256(f)}\n".encode())
+    for f, sha in patient.input_hashes():
+        h.update(f"{Path(f).name}:{sha}\n".encode())
     h.update(json.dumps({"what": what, "settings": depends, "upstream": upstream, "version": __version__},
                         sort_keys=True, default=str).encode())
     return h.hexdigest()
@@ -80,7 +79,7 @@ def stage_task(patient_folder, stage: str, settings: pipeline.Settings, root, up
     """One stage of one patient into its stage folder under ``root``, unless its marker holds this task's key.
     Returns ``{"key", "ran", "time_s"}`` for the next task."""
     p = load_patient(patient_folder)
-    key = task_key(patient_folder, stage, _settings_of(settings, stage), (upstream or {}).get("key", ""))
+    key = task_key(p, stage, _settings_of(settings, stage), (upstream or {}).get("key", ""))
     folder = pipeline.stage_dir(p, stage, root)
     if _finished(folder, key):
         return {"key": key, "ran": False, "time_s": 0.0}
@@ -98,18 +97,18 @@ def stage_task(patient_folder, stage: str, settings: pipeline.Settings, root, up
     return {"key": key, "ran": True, "time_s": dt}
 
 
-def variant_folder(patient_folder, root, variant: str) -> Path:
-    p = load_patient(patient_folder)
-    return Path(root) / "runs" / p.id / "cohort" / variant
+def variant_folder(patient: Patient, root, variant: str) -> Path:
+    return Path(root) / "runs" / patient.id / "cohort" / variant
 
 
 def variant_task(patient_folder, variant: planning.Variant, settings: pipeline.Settings, root,
                  params: planning.SweepParams, mesh: dict) -> dict:
     """One variant of one patient after its mesh (:func:`planning.run_variant` on the stages under ``root``), unless
     finished with this key; returns its row with ``ran``."""
+    p = load_patient(patient_folder)
     depends = {"variant": asdict(variant), "standing": asdict(settings.standing), "surgery": asdict(params)}
-    key = task_key(patient_folder, "variant", depends, mesh["key"])
-    folder = variant_folder(patient_folder, root, variant.name)
+    key = task_key(p, "variant", depends, mesh["key"])
+    folder = variant_folder(p, root, variant.name)
     if _finished(folder, key):
         return dict(json.loads((folder / "figures.json").read_text()), ran=False)
     (folder / MARKER).unlink(missing_ok=True)

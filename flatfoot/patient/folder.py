@@ -128,6 +128,10 @@ class Patient:
         files = [self.toml_path, *self.bone_files.values()]
         return files + [f for f in (self.skin_file, self.pressure_file) if f is not None]
 
+    def input_hashes(self) -> list[tuple[Path, str]]:
+        """(file, SHA-256 of its contents) for every input file: what the patient's results depend on."""
+        return [(f, datasets.sha256(f)) for f in self.input_files()]
+
 
 def _fail(where, message: str):
     raise PatientError(f"{where}: {message}")
