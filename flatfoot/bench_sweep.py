@@ -21,8 +21,9 @@ def rows(profile: str = "paper", patient_id: str = "bodyparts3d_right_foot", ser
     on one worker (in this process) for the speed-up; needs the chapters run (``make book``)."""
     cfg = config.load_profile(profile)
     root = pipeline.build_root(cfg.name)
-    shared = pipeline.build_root("paper") if (cfg.surface, cfg.connective) == (
-        config.load_profile("paper").surface, config.load_profile("paper").connective) else root
+    paper = config.load_profile("paper")
+    shared = pipeline.build_root("paper") if (cfg.surface, cfg.connective) == (paper.surface, paper.connective) \
+        else root
     if not (root / "runs" / patient_id / pipeline.CHAPTERS["mesh"] / "volume_mesh.npz").is_file():
         return [(f"surgical sweep, {cfg.name}, {patient_id}: not measured", "", "run `make book` first")]
     chosen = [v for v in planning.variants() if v.name in cfg.book.surgery_variants]
