@@ -1,5 +1,5 @@
 """Benchmark rows of chapter 7's surgical sweep (issue 35 §5): the book's variants on the default foot, each a morph
-of the unoperated foot's mesh and a standing run of the PTT flatfoot, with the profile's ``sweep_workers``."""
+of the unoperated foot's mesh and a standing run of the PTT flatfoot, with the profile's ``book.workers``."""
 
 from __future__ import annotations
 
@@ -17,7 +17,7 @@ TARGET_S = "≤ 360"  #: issue 35: the 8-variant sweep on the default foot, 2 co
 def rows(profile: str = "paper", patient_id: str = "bodyparts3d_right_foot", serial_too: bool = False
          ) -> list[tuple[str, str, str]]:
     """(label, value, target) rows for the sweep on ``profile``'s mesh (its chapters 1–2 those of the paper book
-    when it shares their settings), with the profile's ``sweep_workers`` (Dask workers) and, with ``serial_too``,
+    when it shares their settings), with the profile's ``book.workers`` (Dask workers) and, with ``serial_too``,
     on one worker (in this process) for the speed-up; needs the chapters run (``make book``)."""
     cfg = config.load_profile(profile)
     root = pipeline.build_root(cfg.name)
@@ -36,15 +36,15 @@ def rows(profile: str = "paper", patient_id: str = "bodyparts3d_right_foot", ser
                                    workers=workers, progress=False, params=params)
             return time.perf_counter() - t0, table
 
-    wall, table = timed(cfg.book.sweep_workers)
+    wall, table = timed(cfg.book.workers)
     ok = int(table.checks_pass.astype(bool).sum())
     pre = f"surgical sweep, {cfg.name}, {patient_id}: {len(chosen)} variants"
-    out = [(f"{pre}, {cfg.book.sweep_workers} workers ({table.attrs['executor']}), {params.method} (s)", f"{wall:.0f}",
+    out = [(f"{pre}, {cfg.book.workers} workers ({table.attrs['executor']}), {params.method} (s)", f"{wall:.0f}",
             TARGET_S),
            (f"{pre}: one variant, mean of its own time (s)", f"{table.time_total_s.mean():.1f}",
             f"{ok} of {len(table)} pass their checks")]
-    if serial_too and cfg.book.sweep_workers > 1:
+    if serial_too and cfg.book.workers > 1:
         one, _ = timed(1)
         out.append((f"{pre}, 1 worker (in this process) (s)", f"{one:.0f}",
-                    f"speed-up on {cfg.book.sweep_workers} workers ×{one / wall:.2f}"))
+                    f"speed-up on {cfg.book.workers} workers ×{one / wall:.2f}"))
     return out

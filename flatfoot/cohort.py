@@ -19,6 +19,7 @@ from __future__ import annotations
 import hashlib
 import json
 import time
+import uuid
 from dataclasses import asdict
 from pathlib import Path
 
@@ -141,20 +142,21 @@ def run(patients: list, variants: list[str], settings: pipeline.Settings, root, 
     def done(key, out):
         if progress:
             state = out.error if isinstance(out, cluster.Failure) else ("ran" if out.get("ran") else "finished before")
-            print(f"[cohort {time.perf_counter() - t0:6.0f} s] {key}: {state}", flush=True)
+            print(f"[cohort {time.perf_counter() - t0:6.0f} s] {key.rsplit('/', 1)[0]}: {state}", flush=True)
 
     with cluster.Executor(workers, scheduler, progress=progress, label="cohort") as ex:
         if ex.name != "serial":  # the tasks share the workers: each stage carves and simplifies in one process
             settings = planning.one_process(settings)
         stages, rows = {}, []
+        run_id = uuid.uuid4().hex[:8]  # this call's keys: a scheduler shared with another cohort keeps each its own
         for pid, folder in ids.items():
             up = None
             for stage in STAGES:
-                up = ex.submit(stage_task, str(folder), stage, settings, str(root), up, key=f"{pid}/{stage}")
+                up = ex.submit(stage_task, str(folder), stage, settings, str(root), up, key=f"{pid}/{stage}/{run_id}")
                 stages[(pid, stage)] = up
             for v in variants:
                 rows.append((pid, v, ex.submit(variant_task, str(folder), table[v], settings, str(root), params, up,
-                                               key=f"{pid}/{v}")))
+                                               key=f"{pid}/{v}/{run_id}")))
         futures = [stages[k] for k in stages] + [f for *_, f in rows]
         results = dict(zip([getattr(f, "key", None) for f in futures], ex.results(futures, on_done=done)))
         info = {"executor": ex.name, "n_workers": ex.n_workers}

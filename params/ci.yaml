@@ -22,7 +22,7 @@ book:
   step_check: false
   sensitivity_factors: ["p_coef (eq. 4)", "mass matrix", "time step"]   # a smoke test of the study
   surgery_variants: [none, sham, lcl_8]  # the sweep's smoke test (the sham: the identity)
-  sweep_workers: 1
+  workers: 2                             # 06, 07 on a local Dask cluster (the suite compares it with a serial run)
   sweep_profile: ""                      # the sweep on this profile (the suite's time)
   converged_profile: ci_converged        # 05, 06: the converged choices at this size
   physiological_profile: ""              # 05, 06: none beside it: ci_physiological takes 8 min on the phantom

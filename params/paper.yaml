@@ -66,8 +66,8 @@ book:                                    # the chapters' own studies (flatfoot.c
   step_check: true                       # 05: a check run at a ten times smaller step
   sensitivity_factors: []                # 06: empty: every factor of data/sensitivity_factors.csv
   surgery_variants: [none, sham, mco_4, mco_8, mco_12, lcl_6, lcl_8, lcl_10]
-  sweep_workers: 2                       # 07: variants built at once (local Dask workers)
-  scheduler: ""                          # 07: a Dask scheduler's address instead ("": DASK_SCHEDULER_ADDRESS, else local)
+  workers: 2                             # 06, 07: studies' runs and variants at once (local Dask workers)
+  scheduler: ""                          # 06, 07: a Dask scheduler's address instead ("": DASK_SCHEDULER_ADDRESS, else local)
   sweep_profile: converged               # 07: the chapter and its sweep on the converged profile
   converged_profile: converged           # 05, 06: shown beside this profile
   physiological_profile: physiological   # 05, 06: and the hyperelastic one

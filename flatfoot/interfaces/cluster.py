@@ -46,7 +46,8 @@ class Failure:
     error: str
 
 
-def _first_line(exc: BaseException) -> str:
+def first_line(exc: BaseException) -> str:
+    """``Type: first line`` of an error's text: how a failed task is named."""
     text = str(exc).strip().splitlines()
     return f"{type(exc).__name__}: {text[0] if text else ''}"
 
@@ -68,7 +69,7 @@ class _Lazy:
                 try:
                     self._out = self._fn(*values)
                 except Exception as exc:  # a task's failure is its row, the others go on
-                    self._out = Failure(self.key, _first_line(exc))
+                    self._out = Failure(self.key, first_line(exc))
             self._done, self._fn, self._args = True, None, ()
         return self._out
 
@@ -123,7 +124,9 @@ class Executor:
 
     def submit(self, fn, *args, key: str, retries: int = 1):
         """``fn(*args)`` as a task named ``key``; an argument may be another task's future (its result is passed,
-        and the task runs after it; a failed upstream task fails this one, unrun in this process)."""
+        and the task runs after it; a failed upstream task fails this one, unrun in this process). A key names a
+        result on the scheduler, which hands a key it still holds its finished result: a caller's keys are its own
+        (the sweep's, a study's and a cohort's carry a run id)."""
         if self.client is not None:
             return self.client.submit(fn, *args, key=key, retries=retries, pure=False)
         return _Lazy(key, fn, args)
@@ -149,7 +152,7 @@ class Executor:
                 try:
                     finish(f.key, f.result())
                 except Exception as exc:  # the task's own error, or an upstream task's
-                    finish(f.key, Failure(str(f.key), _first_line(exc)))
+                    finish(f.key, Failure(str(f.key), first_line(exc)))
         bar.close()
         return [out[f.key] for f in futures]
 

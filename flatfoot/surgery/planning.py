@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import json
 import time
+import uuid
 from contextlib import contextmanager
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -379,11 +380,16 @@ def sweep(patient_folder, chosen: list[Variant], settings: pipeline.Settings, fo
     params = params or SweepParams()
     folder = Path(folder)
     chosen = list(chosen) + noise_variants(params)
-    by_name = {v.name: v for v in chosen}
     t0 = time.perf_counter()
 
+    # one key prefix: one task group, which the scheduler queues and hands out as workers free up (a group per
+    # operation was assigned up front: on 2 workers the last two variants ran one after the other); and this
+    # sweep's own keys, as a scheduler shared with another sweep would hand it that sweep's result for a key
+    sweep_id = uuid.uuid4().hex[:8]
+    keys = {f"variant-{sweep_id}-{v.name}": v for v in chosen}
+
     def row_of(key, out):
-        v = by_name[key.removeprefix("variant-")]
+        v = keys[key]
         return _stopped(v, f"{v.label}: {out.error}") if isinstance(out, cluster.Failure) else out
 
     def done(key, out):
@@ -397,10 +403,7 @@ def sweep(patient_folder, chosen: list[Variant], settings: pipeline.Settings, fo
         if ex.name != "serial":  # the variants share the workers
             settings = one_process(settings)
         jobs = [(patient_folder, v, settings, folder / v.name, reuse, False, params) for v in chosen]
-        # one key prefix: one task group, which the scheduler queues and hands out as workers free up (a group per
-        # operation was assigned up front: on 2 workers the last two variants ran one after the other)
-        keys = [f"variant-{v.name}" for v in chosen]
-        out = ex.map(_run_one, jobs, keys=keys, on_done=done)
+        out = ex.map(_run_one, jobs, keys=list(keys), on_done=done)
         table = pd.DataFrame([row_of(k, o) for k, o in zip(keys, out)]).set_index("variant")
         table.attrs.update(executor=ex.name, n_workers=ex.n_workers)
     return table

@@ -4,14 +4,16 @@ convergence studies (:mod:`.study`), measured pressure (:mod:`.measured_pressure
 from flatfoot.validation.study import (
     METRICS,
     Factor,
+    StudyError,
     compare,
     convergence_rate,
     load_factors,
     load_targets,
     one_at_a_time,
     relative_change,
+    run_all,
     settle_time,
 )
 
-__all__ = ["Factor", "METRICS", "compare", "convergence_rate", "load_factors", "load_targets", "one_at_a_time",
-           "relative_change", "settle_time"]
+__all__ = ["Factor", "METRICS", "StudyError", "compare", "convergence_rate", "load_factors", "load_targets",
+           "one_at_a_time", "relative_change", "run_all", "settle_time"]

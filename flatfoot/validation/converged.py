@@ -18,11 +18,13 @@ import numpy as np
 import pandas as pd
 
 from flatfoot import standing
+from flatfoot.interfaces import cluster
 from flatfoot.mesh import node_sets, volume, volume_io
 from flatfoot.mesh.containers import VolumeMesh
 from flatfoot.patient import Patient
 from flatfoot.pipeline import Connective, Settings, Surfaces
 from flatfoot.standing.model import StandingParams
+from flatfoot.validation import study
 
 #: the figures whose change between the last two levels decides convergence (issue 32)
 SETTLED_METRICS = ("sensor_peak_pressure_kPa", "contact_area_cm2", "rearfoot_share_pct")
@@ -58,30 +60,60 @@ def sole_levels(patient: Patient, s: Surfaces, c: Connective, settings: Settings
     return pd.DataFrame(rows).set_index("level"), meshes
 
 
-def solve_levels(meshes: list[VolumeMesh], labels, tendons: dict, body_weight_N: float, axes, params: StandingParams,
-                 sensor_pitch_mm: float = 5.0, progress=print) -> pd.DataFrame:
-    """The static equilibrium of each mesh with ``params``: one row of :func:`flatfoot.standing.key_figures` each."""
-    rows = []
-    for label, mesh in zip(labels, meshes):
-        r = standing.run(mesh, tendons, body_weight_N, axes.long, axes.up, params, static=True,
-                         sensor_pitch_mm=sensor_pitch_mm)
-        rows.append({"level": label, **r})
-        if progress:
+def _static_figures(job: tuple) -> dict:
+    """A task of :func:`static_runs`: ``standing.run(..., static=True)`` of one (mesh, tendons, weight N, long axis,
+    up, params, sensor pitch mm)."""
+    mesh, tendons, body_weight_N, long, up, params, pitch_mm = job
+    return standing.run(mesh, tendons, body_weight_N, long, up, params, static=True, sensor_pitch_mm=pitch_mm)
+
+
+def static_runs(runs: list[tuple[str, VolumeMesh, StandingParams]], tendons: dict, body_weight_N: float, axes,
+                sensor_pitch_mm: float = 5.0, progress=print, executor: cluster.Executor | None = None,
+                what: str = "level", fail: bool = True) -> pd.DataFrame:
+    """The static equilibrium of each (label, mesh, params) of ``runs``, on ``executor``'s workers or here one after
+    the other (:func:`flatfoot.validation.study.run_all`): one row of :func:`flatfoot.standing.key_figures` each,
+    indexed by ``level``. A run that raises stops the study (``fail``), or is a row of NaN figures with the error's
+    first line in ``error``."""
+
+    def done(label, r):
+        if not progress:
+            return
+        if isinstance(r, cluster.Failure):
+            progress(f"  {label}: did not finish ({r.error})")
+        else:
             progress(f"  {label}: sensor peak {r['sensor_peak_pressure_kPa']:.0f} kPa, contact "
                      f"{r['contact_area_cm2']:.1f} cm², rearfoot {r['rearfoot_share_pct']:.1f} % "
                      f"({r['run_time_s']:.1f} s)")
+
+    if not runs:
+        return pd.DataFrame(index=pd.Index([], name="level"))
+    jobs = [(mesh, tendons, body_weight_N, axes.long, axes.up, params, sensor_pitch_mm) for _, mesh, params in runs]
+    labels = [label for label, _, _ in runs]
+    out = study.run_all(_static_figures, jobs, labels, what, executor, on_done=done, fail=fail, progress=False)
+    rows = [{"level": label, **({"error": r.error} if isinstance(r, cluster.Failure) else r)}
+            for label, r in zip(labels, out)]
     return pd.DataFrame(rows).set_index("level")
 
 
+def solve_levels(meshes: list[VolumeMesh], labels, tendons: dict, body_weight_N: float, axes, params: StandingParams,
+                 sensor_pitch_mm: float = 5.0, progress=print, executor: cluster.Executor | None = None
+                 ) -> pd.DataFrame:
+    """The static equilibrium of each mesh with ``params`` (:func:`static_runs`)."""
+    return static_runs([(label, m, params) for label, m in zip(labels, meshes)], tendons, body_weight_N, axes,
+                       sensor_pitch_mm, progress, executor, "mesh level")
+
+
 def penalty_levels(mesh: VolumeMesh, tendons: dict, body_weight_N: float, axes, params: StandingParams,
-                   levels_Pa_per_m: tuple[float, ...], sensor_pitch_mm: float = 5.0, progress=print) -> pd.DataFrame:
-    """The static equilibrium of ``mesh`` with the area penalty at each of ``levels_Pa_per_m`` (increasing)."""
+                   levels_Pa_per_m: tuple[float, ...], sensor_pitch_mm: float = 5.0, progress=print,
+                   executor: cluster.Executor | None = None) -> pd.DataFrame:
+    """The static equilibrium of ``mesh`` with the area penalty at each of ``levels_Pa_per_m`` (increasing;
+    :func:`static_runs`)."""
     if params.penalty != "area":
         raise ValueError(f"the penalty study is of the area penalty; this profile's standing.penalty is "
                          f"{params.penalty!r}")
-    return pd.concat([solve_levels([mesh], [f"k_p {k:.0e} Pa/m"], tendons, body_weight_N, axes,
-                                   dataclasses.replace(params, area_penalty_Pa_per_m=float(k)), sensor_pitch_mm,
-                                   progress) for k in levels_Pa_per_m])
+    return static_runs([(f"k_p {k:.0e} Pa/m", mesh, dataclasses.replace(params, area_penalty_Pa_per_m=float(k)))
+                        for k in levels_Pa_per_m], tendons, body_weight_N, axes, sensor_pitch_mm, progress, executor,
+                       "penalty level")
 
 
 def last_change_pct(table: pd.DataFrame, metrics=SETTLED_METRICS) -> pd.Series:

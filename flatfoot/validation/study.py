@@ -10,12 +10,14 @@ from __future__ import annotations
 
 import dataclasses
 import sys
+import uuid
 from pathlib import Path
 from typing import Callable
 
 import numpy as np
 import pandas as pd
 
+from flatfoot.interfaces import cluster
 from flatfoot.io import paths
 from flatfoot.standing import StandingParams
 
@@ -98,20 +100,57 @@ def load_factors(path: str | Path | None = None) -> list[Factor]:
     return out
 
 
-def one_at_a_time(run: Callable[[StandingParams], dict], base: StandingParams, factors: list[Factor],
-                  base_figures: dict | None = None, progress: bool = True) -> pd.DataFrame:
-    """The base run (or its ``base_figures``, when it has been run already) and one run per factor value with every
-    other parameter at the base; one row per run with the factor, its setting and the run's figures."""
-    rows = [{"factor": "base", "parameter": "", "setting": "base", **(base_figures or run(base))}]
-    for f in factors:
-        for v in f.values:
-            if getattr(base, f.parameter) == v:
-                continue
+def run_all(fn: Callable, jobs: list, labels: list[str], what: str, executor: cluster.Executor | None = None,
+            on_done: Callable | None = None, fail: bool = True, progress: bool = True) -> list:
+    """``fn(job)`` for each of a study's ``jobs``: as tasks ``<what>-<study id>-<i>`` of ``executor`` (a
+    :class:`~flatfoot.interfaces.cluster.Executor`; ``fn`` and the jobs then travel to its workers, so they hold
+    picklable values only), or one after the other in this process (``executor`` None or in-process, each run's
+    label printed as it starts). ``on_done(label, result)`` as each run finishes. A run that raises: with ``fail``,
+    the study stops with an error naming it and the run (on an executor, when the other runs have finished); else
+    its :class:`~flatfoot.interfaces.cluster.Failure` is its result."""
+    if executor is None or executor.client is None:  # here: each run's own traceback, under the study's name
+        out = []
+        for label, job in zip(labels, jobs):
             if progress:
-                print(f"  sensitivity: {f.name} = {v}", file=sys.stderr, flush=True)
-            rows.append({"factor": f.name, "parameter": f.parameter, "setting": f"{v:g}" if isinstance(v, float)
-                         else str(v),
-                         **run(dataclasses.replace(base, **{f.parameter: v}))})
+                print(f"  {what}: {label}", file=sys.stderr, flush=True)
+            try:
+                r = fn(job)
+            except Exception as exc:  # a run's failure is named, or is its row
+                if fail:
+                    raise StudyError(f"{what} run '{label}': {cluster.first_line(exc)}") from exc
+                r = cluster.Failure(label, cluster.first_line(exc))
+            out.append(r)
+            if on_done is not None:
+                on_done(label, r)
+        return out
+    study_id = uuid.uuid4().hex[:8]  # a key held by the scheduler is its finished result: one study's keys each
+    by_key = {f"{what.replace(' ', '_')}-{study_id}-{i}": label for i, label in enumerate(labels)}
+    out = executor.map(fn, jobs, keys=list(by_key), retries=0,  # a run that raises would raise again
+                       on_done=None if on_done is None else (lambda k, r: on_done(by_key[k], r)))
+    bad = [(label, r) for label, r in zip(labels, out) if isinstance(r, cluster.Failure)]
+    if fail and bad:
+        raise StudyError(f"{what}: {len(bad)} of {len(jobs)} runs failed; run '{bad[0][0]}': {bad[0][1].error}")
+    return out
+
+
+class StudyError(RuntimeError):
+    """A study's run failed: names the study, the run and the error's first line."""
+
+
+def one_at_a_time(run: Callable[[StandingParams], dict], base: StandingParams, factors: list[Factor],
+                  base_figures: dict | None = None, progress: bool = True,
+                  executor: cluster.Executor | None = None) -> pd.DataFrame:
+    """The base run (or its ``base_figures``, when it has been run already) and one run per factor value with every
+    other parameter at the base; one row per run with the factor, its setting and the run's figures. The runs go
+    through :func:`run_all` (on ``executor``, or here one after the other)."""
+    runs = [(f, v) for f in factors for v in f.values if getattr(base, f.parameter) != v]
+    settings = [f"{v:g}" if isinstance(v, float) else str(v) for _, v in runs]
+    rows = [{"factor": "base", "parameter": "", "setting": "base", **(base_figures or run(base))}]
+    figures = run_all(run, [dataclasses.replace(base, **{f.parameter: v}) for f, v in runs],
+                      [f"{f.name} = {s}" for (f, _), s in zip(runs, settings)], "sensitivity", executor,
+                      progress=progress)
+    rows += [{"factor": f.name, "parameter": f.parameter, "setting": s, **r}
+             for (f, _), s, r in zip(runs, settings, figures)]
     return pd.DataFrame(rows)
 
 

@@ -7,6 +7,7 @@ re-executes a notebook only when one of its inputs changed.
 from __future__ import annotations
 
 import ast
+import dataclasses
 import json
 import re
 import shutil
@@ -17,9 +18,12 @@ from pathlib import Path
 import nbformat
 import pytest
 from conftest import make
+from threadpoolctl import threadpool_limits
 
+from flatfoot import config
 from flatfoot.book_checks import copy_for_book
 from flatfoot.io import paths
+from flatfoot.surgery import planning
 
 NOTEBOOKS = sorted(p.stem for p in (paths.ROOT / "notebooks").glob("[0-9][0-9]_*.ipynb"))
 #: The summary.json keys each chapter must write (named in the issues; keep them stable).
@@ -45,7 +49,7 @@ SUMMARY_KEYS = {
         "peak_pressure_kPa", "peak_pressure_kPa_band_low", "peak_pressure_kPa_band_high", "contact_area_cm2",
         "contact_area_cm2_band_low", "rearfoot_share_pct", "midfoot_share_pct", "forefoot_share_pct", "arch_index",
         "arch_index_band_high", "validation_table", "sensitivity_table", "convergence_table", "n_mesh_levels",
-        "settle_time_s", "measured_available"},
+        "settle_time_s", "measured_available", "studies_executor", "studies_n_workers"},
     "07_surgical_planning": {
         "navicular_height_mm_unloaded", "mearys_angle_deg_unloaded", "calcaneal_pitch_deg_unloaded",
         "navicular_height_mm_standing", "flatfoot_navicular_height_mm_standing", "navicular_drop_mm",
@@ -105,6 +109,23 @@ def test_parameter_cells_declare_where_and_which_profile_not_its_values():
         cell = _parameter_defaults(nb)
         assert cell == {"patient": "../data/patients/bodyparts3d_right_foot", "profile": "paper",
                         "build_dir": "../build", "profile_overrides": {}}, nb
+
+
+def _same_as_a_serial_run(patient: str, root: Path, names: list[str], tmp_path: Path) -> None:
+    """Issue 36: chapter 7's variants, run on its local cluster of two one-thread workers, give every figure a
+    serial run in this process (its BLAS and PARDISO on one thread too) gives, to the last bit."""
+    cfg = config.load_profile("ci")
+    chosen = [v for v in planning.variants() if v.name in names]
+    with threadpool_limits(1):
+        serial = planning.sweep(patient, chosen, cfg.settings(), tmp_path / "serial", reuse=root, workers=1,
+                                progress=False, params=dataclasses.replace(cfg.surgery, noise_runs=0))
+    assert serial.attrs["executor"] == "serial" and list(serial.index) == names
+    ran = root / "runs" / Path(patient).name / "07_surgical_planning" / "variants"
+    for name in names:
+        cluster = json.loads((ran / name / "figures.json").read_text())
+        alone = json.loads((tmp_path / "serial" / name / "figures.json").read_text())
+        figures = [k for k, v in cluster.items() if isinstance(v, float) and not k.startswith("time_")]
+        assert len(figures) > 30 and {k: alone[k] for k in figures} == {k: cluster[k] for k in figures}, name
 
 
 @pytest.mark.notebooks
@@ -177,6 +198,7 @@ def test_notebooks_run_on_ci_profile(patient, patient_id, tmp_path):
     assert (tmp_path / "cli.feb").read_text() == (run_dir / st["febio_file"]).read_text()
     va = summary(patient_id, "06_validation")  # issue 7's validation chapter on the ci profile
     assert va["n_mesh_levels"] == 3 and va["settled_by_t_end"] is True and va["max_numerical_factor_change_pct"] < 1
+    assert va["studies_executor"] == "dask.distributed" and va["studies_n_workers"] == 2  # issue 36 (ci.yaml)
     root = paths.ROOT / "build" / "ci"
     if patient_id != "phantom":  # the lateral collateral ligaments: the sides in ligaments.csv let their straps past
         placed = (root / "runs" / patient_id / "02_connective_tissue" / "structures.csv").read_text().splitlines()
@@ -201,11 +223,12 @@ def test_notebooks_run_on_ci_profile(patient, patient_id, tmp_path):
     assert sp["best_variant"] == ("lcl_8" if patient_id == "phantom" else "none")
     assert (root / sp["sweep_table"]).read_text().count("\n") == 1 + len(ran) + noise
     assert sp["n_noise_runs"] == noise and sp["sweep_profile"] == "ci"
-    assert sp["executor"] == "serial" and sp["n_workers"] == 1  # ci.yaml: one worker, in the kernel
+    assert sp["executor"] == "dask.distributed" and sp["n_workers"] == 2  # ci.yaml: a local cluster of two
     assert sp["sham_vs_none_max_change_pct"] == 0.0  # issue 35: the sham is the unoperated foot, to the last bit
     if patient_id == "phantom":  # an operation is a morph of the unoperated foot: every node and structure kept
         assert sp["reused_node_fraction"] == 1.0 and sp["reused_structure_fraction"] == 1.0
         assert 0 < sp["noise_band_peak_pressure_pct"] < 1.0 and sp["n_trends_tested"] >= 3
+        _same_as_a_serial_run(patient, root, ["none", "lcl_8"], tmp_path)
     s = summary(patient_id, "00_patient")
     assert s["n_bones"] == 28 and s["n_surfaces"] == 29
     assert s["kernels_pinned"] is True, s  # make's kernel pins reach the notebooks' kernel
