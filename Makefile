@@ -10,7 +10,11 @@ SHELL := /bin/bash
 .SHELLFLAGS := -eu -o pipefail -c
 .DEFAULT_GOAL := help
 
-PYTHON  ?= python3
+# The interpreter .venv is made with: CPython 3.11, the one version environment.lock's wheels are for (`make lock`
+# resolves for it). The first of python3.11 and python3 on PATH that is 3.11; PYTHON=/path/to/python names another.
+ifndef PYTHON
+PYTHON := $(firstword $(foreach p,python3.11 python3,$(if $(shell $(p) -c 'import sys; print(sys.version_info[:2] == (3, 11) or "")' 2>/dev/null),$(p))) python3)
+endif
 VENV    := .venv
 PY      := $(abspath $(VENV))/bin/python
 PIP     := $(PY) -m pip --isolated --disable-pip-version-check
@@ -71,7 +75,7 @@ help:
 # --- environment: a local virtual environment from the lock, the package, the 'flatfoot' kernel ---------
 env: $(ENV) $(KERNEL)
 $(ENV): environment.lock pyproject.toml
-	@$(PYTHON) -c 'import sys; sys.exit(0 if sys.version_info[:2] == (3, 11) else "flatfoot needs Python 3.11 (set PYTHON=python3.11)")'
+	@$(PYTHON) -c 'import sys; sys.exit(0 if sys.version_info[:2] == (3, 11) else f"flatfoot needs CPython 3.11, the version environment.lock is for; $(PYTHON) is {sys.version.split()[0]} and no python3.11 is on PATH: install it, or set PYTHON=/path/to/python3.11")'
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PIP) install --quiet --require-hashes --no-deps -r environment.lock
 	$(PIP) install --quiet --no-deps --no-build-isolation -e .

@@ -51,6 +51,9 @@ from flatfoot.patient import frame
 LENGTH_UNITS_MM = {"mm": 1.0, "millimetre": 1.0, "millimeter": 1.0, "cm": 10.0, "m": 1000.0, "metre": 1000.0,
                    "meter": 1000.0, "in": 25.4, "inch": 25.4}
 MESH_SUFFIXES = {".stl", ".obj", ".ply", ".off"}
+#: a bone file with fewer faces is no segmentation (a bounding solid, a placeholder): the default foot's coarsest
+#: bone, BodyParts3D's fifth distal phalanx, has 274 faces and the phantom's coarsest 512
+MIN_BONE_FACES = 100
 #: Plausible heel-to-toe bone length of a human foot (mm), from a small child's to a very large adult's.
 FOOT_BONE_LENGTH_MM = (80.0, 400.0)
 
@@ -311,6 +314,10 @@ def load_patient(folder: str | Path) -> Patient:
     _refuse_duplicates(toml, bone_files)
     for name, path in bone_files.items():
         meshes[name] = load_mesh(path, f"bone '{name}'", scale, mirror)
+        if len(meshes[name].faces) < MIN_BONE_FACES:
+            _fail(path, f"bone '{name}': {len(meshes[name].faces)} faces, too coarse for a segmented bone (fewer than "
+                        f"{MIN_BONE_FACES}; the default foot's coarsest bone has 274); re-export the segmentation at "
+                        "its full resolution")
 
     found, rays, shank = frame.handedness(meshes)
     if found != "right":  # for side = "left" the bones are mirrored above: a right foot either way, or a mismatch

@@ -52,6 +52,9 @@ class SurfaceParams:
     #: hard criteria of :func:`acceptance` (:data:`HARD_CHECKS`) downgraded to warnings: the build then goes on
     #: and chapter 1 shows the failed row (empty: every hard criterion stops the build)
     soft_checks: tuple[str, ...] = ()
+    #: an input surface with more faces is decimated to this many before its repair (quadric edge collapse), and
+    #: the summary's ``input_decimated`` names it: the default foot's finest surface, its skin, has 49,685 faces
+    max_input_faces: int = 100_000
 
 
 @dataclass
@@ -105,11 +108,15 @@ def prepare_surfaces(patient: Patient, params: SurfaceParams | None = None, verb
     params = params or SurfaceParams()
     t0 = time.perf_counter()
     repaired, reports, untangled = {}, {}, {}
-    for name, mesh in patient.bones.items():
-        repaired[name], reports[name] = repair_surface(mesh, patient.bone_files[name])
+    inputs = dict(patient.bones, **({"skin": patient.skin} if patient.skin is not None else {}))
+    inputs, decimated = repair.limit_faces(inputs, params.max_input_faces)
+    for note in decimated:
+        _log(f"decimated {note}", t0, verbose)
+    for name in patient.bones:
+        repaired[name], reports[name] = repair_surface(inputs[name], patient.bone_files[name])
         repaired[name], untangled[name] = repair.remove_self_intersections(repaired[name], patient.bone_files[name])
     generated = patient.skin is None
-    skin_raw = _envelope(patient, repaired, params) if generated else patient.skin  # bones only: item 6
+    skin_raw = _envelope(patient, repaired, params) if generated else inputs["skin"]  # bones only: item 6
     if generated:
         _log(f"soft-tissue envelope generated ({len(skin_raw.vertices)} nodes)", t0, verbose)
     skin, reports["skin"] = repair_surface(skin_raw, patient.skin_file or "generated envelope", closed=False)
@@ -230,6 +237,7 @@ def prepare_surfaces(patient: Patient, params: SurfaceParams | None = None, verb
         "cap_overlap_mm2": float(cap_overlap),
         "max_height_above_cut_mm": float(above_mm),
         "envelope_generated": bool(generated),
+        "input_decimated": "; ".join(decimated) or "none",  #: input surfaces above ``max_input_faces``
         "shank_cut_height_mm": float(height),
         "surface_time_s": time.perf_counter() - t0,
     }

@@ -104,6 +104,19 @@ def _outward_flux(m: trimesh.Trimesh) -> float:
     return float(np.einsum("f,fi,fi->", m.area_faces, m.face_normals, m.triangles_center - m.vertices.mean(axis=0)))
 
 
+def limit_faces(surfaces: dict[str, trimesh.Trimesh], max_faces: int) -> tuple[dict[str, trimesh.Trimesh], list[str]]:
+    """Each surface with more than ``max_faces`` faces decimated to about that many (quadric edge collapse keeping
+    topology, :func:`flatfoot.interfaces.pymeshlab.quadric_decimate`), and a note per decimated surface
+    (``name: before → after faces``); the others unchanged. A segmentation finer than chapter 1 can use costs its
+    repair minutes and keeps sub-millimetre slivers it would refuse."""
+    out, notes = dict(surfaces), []
+    for name, mesh in surfaces.items():
+        if len(mesh.faces) > max_faces:
+            out[name] = vcg.quadric_decimate(mesh, max_faces)
+            notes.append(f"{name}: {len(mesh.faces):,} → {len(out[name].faces):,} faces")
+    return out, notes
+
+
 def self_intersecting_faces(mesh: trimesh.Trimesh) -> np.ndarray:
     """Indices of the faces that cross another face of the same surface (VCG's exact triangle test)."""
     return np.flatnonzero(vcg.self_intersection_mask(mesh))

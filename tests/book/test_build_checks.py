@@ -3,6 +3,10 @@
 from __future__ import annotations
 
 import json
+import os
+import shutil
+import subprocess
+import sys
 
 import nbformat
 import pytest
@@ -166,3 +170,24 @@ def test_a_patient_path_with_a_space_is_refused_up_front():
     run = make("-n", "execute", "PATIENT=my patients/p 017")
     assert run.returncode != 0
     assert 'PATIENT="my patients/p 017": make cannot name files in a folder whose path has a space' in run.stderr
+
+
+@pytest.mark.parametrize("on_path,found", [(("python3.11", "python3"), "python3.11"), (("python3",), "python3"),
+                                           (("python3-3.10",), "python3")])
+def test_make_takes_the_first_python_3_11_on_the_path(tmp_path, on_path, found):
+    """The lock is for CPython 3.11: make takes python3.11, else a python3 that is 3.11; else it names python3,
+    whose version the environment's rule then refuses (in a message naming it)."""
+    bin_dir = tmp_path / "bin"
+    bin_dir.mkdir()
+    for tool in ("bash", "sh", "uname", "grep", "realpath", "find"):
+        (bin_dir / tool).symlink_to(shutil.which(tool))
+    for name in on_path:  # "python3-3.10": a python3 that answers the probe as another version would (nothing)
+        if name == "python3-3.10":
+            (bin_dir / "python3").write_text("#!/bin/sh\nexit 0\n")
+            (bin_dir / "python3").chmod(0o755)
+        else:
+            (bin_dir / name).symlink_to(sys.executable)
+    env = {k: v for k, v in os.environ.items() if not k.startswith("MAKE") and k != "PYTHON"}
+    run = subprocess.run([shutil.which("make"), "--no-print-directory", "-p", "-n", "help"], cwd=paths.ROOT,
+                         capture_output=True, text=True, env=dict(env, PATH=str(bin_dir)), timeout=60)
+    assert f"\nPYTHON := {found}\n" in run.stdout, run.stderr[-2000:]

@@ -13,6 +13,7 @@ import trimesh
 from flatfoot import config, surfaces
 from flatfoot.io import surface_io
 from flatfoot.patient import PatientError, UnitWarning, load_patient
+from flatfoot.surfaces import repair
 from flatfoot.surfaces.repair import SurfaceError
 
 CI = surfaces.SurfaceParams(surface_node_budget=3000, skin_node_weight=0.4, nodes_per_attachment=0)
@@ -59,7 +60,7 @@ def test_phantom_meets_every_criterion(phantom_result):
     checks = surfaces.acceptance(phantom_result, CI)
     assert checks["met"].all(), checks[~checks["met"]].to_string()
     s = phantom_result.summary
-    assert s["n_bone_segments"] == 17 and not s["envelope_generated"]
+    assert s["n_bone_segments"] == 17 and not s["envelope_generated"] and s["input_decimated"] == "none"
     assert set(phantom_result.table.index) == set(phantom_result.bones) | {"skin"}
 
 
@@ -162,6 +163,24 @@ def test_unusable_inputs_are_refused_naming_the_file(phantom, tmp_path, edit, me
     p = load_patient(write_copy(phantom, tmp_path / "bad", edit=edit))
     with pytest.raises(SurfaceError, match=message):
         surfaces.prepare_surfaces(p, CI, verbose=False)
+
+
+def test_a_placeholder_bone_is_refused_as_too_coarse(phantom, tmp_path):
+    def boxed(name, m):
+        return trimesh.creation.box(bounds=m.bounds) if name == "navicular" else m
+
+    with pytest.raises(PatientError, match=r"navicular\.ply: bone 'navicular': 12 faces, too coarse for a segmented"):
+        load_patient(write_copy(phantom, tmp_path / "boxed", edit=boxed))
+
+
+def test_a_surface_finer_than_chapter_1_uses_is_decimated_with_a_note(phantom):
+    fine = phantom.bones["talus"].subdivide().subdivide()  # the same shape on 16 times the faces
+    out, notes = repair.limit_faces({"talus": fine, "cuboid": phantom.bones["cuboid"]}, 5000)
+    assert out["cuboid"] is phantom.bones["cuboid"] and 4900 <= len(out["talus"].faces) <= 5000
+    assert notes == [f"talus: {len(fine.faces):,} → {len(out['talus'].faces):,} faces"] and len(fine.faces) == 20480
+    assert out["talus"].is_watertight and out["talus"].volume == pytest.approx(fine.volume, rel=2e-3)
+    _, far, _ = trimesh.proximity.closest_point(fine, out["talus"].vertices)
+    assert far.max() < 0.05  # mm: the decimated talus lies on the fine one
 
 
 def test_a_self_intersecting_bone_is_repaired(phantom, tmp_path):
