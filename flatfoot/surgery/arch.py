@@ -128,6 +128,12 @@ def classify(metrics: dict[str, float], table: pd.DataFrame | None = None) -> pd
     return pd.DataFrame(rows).set_index("metric")
 
 
+def pttd_published(path: str | Path | None = None) -> pd.DataFrame:
+    """``data/pttd_stage2.csv``: published figures of stage II PTT dysfunction (``kind`` value: the flatfoot's own;
+    change: flatfoot minus healthy feet), indexed by the figure's name, with note and source."""
+    return pd.read_csv(path or paths.DATA / "pttd_stage2.csv").set_index("figure")
+
+
 def loaded(bones: dict[str, trimesh.Trimesh], nodes_mm: np.ndarray, u_mm: np.ndarray,
            tol_mm: float = 1e-6) -> dict[str, trimesh.Trimesh]:
     """The bone surfaces moved by a displacement field of the volume mesh: every bone vertex is a mesh node

@@ -39,6 +39,7 @@ from flatfoot.interfaces import cluster
 from flatfoot.io import atomic, paths
 from flatfoot.mesh import containers, volume_io
 from flatfoot.patient import frame, load_patient
+from flatfoot.standing import physiological
 from flatfoot.surgery import arch, effects, morph
 from flatfoot.surgery import edits as surgery
 
@@ -256,6 +257,23 @@ def flatfoot_run(mesh, tendons, body_weight_N: float, axes, params: standing.Sta
     sm = standing.build(mesh, tendons, body_weight_N, axes.up, flat, sm0.partial)
     final, hist, _ = integrate.simulate(sm.model, flat.dt_s, flat.t_end_s, progress=False)
     return sm, final, hist, missing
+
+
+def articulated_figures(job: tuple) -> dict:
+    """Standing with the joints opened (chapter 5's step 9: ``params`` with ``articulated``) for one job (mesh,
+    bones, tendons, body weight N, axes, params, sensor pitch mm): chapter 5's key figures, the reported joints'
+    rotations and the navicular's drop (:func:`flatfoot.standing.kinematics.figures`, prefix ``articulated_``) and
+    the arch metrics of the bones it moves (``<metric>_standing``). The opened mesh appends the joints' node copies
+    after the nodes and leaves every bone its own, so the bones move with the first ``len(mesh.nodes_mm)``."""
+    mesh, bones, tendons, body_weight_N, axes, params, pitch_mm = job
+    figs, det = physiological.run(mesh, tendons, body_weight_N, axes.long, axes.up,
+                                  replace(params, articulated=True), pitch_mm)
+    sol = det["solved"]
+    u_mm = sol.state.u.reshape(-1, 3)[:len(mesh.nodes_mm)] * 1e3
+    moved = arch.arch_metrics(arch.loaded(bones, mesh.nodes_mm, u_mm), axes,
+                              standing.ground_height_mm(sol.sm, sol.state, axes.origin))
+    figs.update({f"{k}_standing": v for k, v in moved.items()})
+    return figs
 
 
 def _roots(reuse) -> dict[str, Path]:

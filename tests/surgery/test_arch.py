@@ -7,6 +7,7 @@ import pytest
 import trimesh
 
 from flatfoot.patient.frame import FootAxes
+from flatfoot.standing import kinematics
 from flatfoot.surgery import arch
 
 AXES = FootAxes(np.zeros(3), np.array([0, 0, 1.0]), np.array([1.0, 0, 0]), np.array([0, 1.0, 0]))
@@ -94,3 +95,11 @@ def test_loaded_bones_move_with_the_mesh_nodes_they_sit_on():
     assert b["calcaneal_pitch_deg"] == pytest.approx(a["calcaneal_pitch_deg"])
     with pytest.raises(ValueError, match="bone 'talus'"):
         arch.loaded({"talus": bones["talus"]}, nodes[len(bones["talus"].vertices):], lift)
+
+
+def test_the_published_pttd_figures_are_sourced_and_name_figures_the_chapter_computes():
+    t = arch.pttd_published()
+    assert set(t.kind) <= {"value", "change"} and t.source.str.len().min() > 20 and t.published.notna().all()
+    metrics = {f"{m}_standing" for m in arch.ranges().index}
+    joints = {f"{k}_rotation_deg" for k, *_ in kinematics.REPORTED}
+    assert set(t.index[t.kind == "value"]) <= metrics and set(t.index[t.kind == "change"]) <= joints
