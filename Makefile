@@ -56,12 +56,12 @@ NB_PATIENT := $(shell realpath -m --relative-to=notebooks $(PATIENT))
 NB_OUT     := $(shell realpath -m --relative-to=notebooks $(OUT_ROOT))
 NOTEBOOKS ?= $(sort $(wildcard notebooks/[0-9][0-9]_*.ipynb))
 EXECUTED := $(patsubst notebooks/%,$(RUN)/%,$(NOTEBOOKS))
-SOURCES  := $(shell find flatfoot -name '*.py') $(shell find data -type f 2>/dev/null) pyproject.toml
+SOURCES  := $(shell find flatfoot -name '*.py') pyproject.toml
 # Every profile: a profile may name others as its base, and chapters 5-6 also run book.converged_profile's
 PARAMS   := $(wildcard params/*.yaml)
 PHANTOM  := build/patients/phantom
 
-.PHONY: help env book execute test lint bench kernels lock clean phantom data-check FORCE
+.PHONY: help env book execute test lint bench kernels lock clean phantom data-check
 
 help:
 	@echo "make book [PATIENT=folder] [PROFILE=paper|ci|converged] [DATA=dir]    execute the notebooks, build book/_build/html"
@@ -93,8 +93,17 @@ phantom: $(PHANTOM)/patient.toml
 $(PHANTOM)/patient.toml: flatfoot/patient/phantom.py $(wildcard data/phantom/*) | $(ENV)
 	$(PY) -m flatfoot.cli phantom $(PHANTOM)
 
-# Digest of the patient's input files, rewritten only when they change (so it is a content dependency).
-$(STAMP): FORCE $(PATIENT)/patient.toml | $(ENV)
+# Digest of the patient's input files, rewritten only when they change (so it is a content dependency). It is
+# brought up to date as make reads this file, before it decides what is stale, so `make -n` tells what would run
+# (DIGEST=no skips that: the suite's dry runs); the rule makes it when the environment did not exist yet.
+ifneq ($(DIGEST),no)
+ifneq ($(filter book execute,$(MAKECMDGOALS)),)
+ifneq ($(wildcard $(PY)),)
+_ := $(shell $(PY) -m flatfoot.cli inputs-digest $(PATIENT) --out $(STAMP) >&2)
+endif
+endif
+endif
+$(STAMP): $(PATIENT)/patient.toml | $(ENV)
 	@$(PY) -m flatfoot.cli inputs-digest $(PATIENT) --out $@
 
 data-check: | $(ENV)
@@ -105,7 +114,7 @@ execute: $(EXECUTED)
 $(RUN)/%.ipynb: notebooks/%.ipynb $(SOURCES) $(PARAMS) $(STAMP) $(KERNEL) Makefile | $(ENV)
 	@mkdir -p $(@D)
 	@echo "── executing $< (patient $(PATIENT_NAME), profile $(PROFILE))"
-	$(PY) -m flatfoot.execute $< $(@D)/.$(@F).part.ipynb -k flatfoot --cwd notebooks --log-level WARNING \
+	$(if $(RECORD_READS),FLATFOOT_RECORD_READS=$(abspath $(RECORD_READS))/$* )$(PY) -m flatfoot.execute $< $(@D)/.$(@F).part.ipynb -k flatfoot --cwd notebooks --log-level WARNING \
 	  --no-progress-bar -p profile $(PROFILE) -p patient $(NB_PATIENT) -p build_dir $(NB_OUT) $(NB_ARGS)
 	$(PY) -m flatfoot.cli check-executed $(@D)/.$(@F).part.ipynb
 	@mv $(@D)/.$(@F).part.ipynb $@
@@ -124,9 +133,25 @@ READS_07 := 01 02 03 $(if $(filter paper,$(PROFILE)),05)
 AFTER_00 := 01
 AFTER_04 := 01
 AFTER_07 := $(if $(filter paper,$(PROFILE)),06)
+# The project's tables each chapter reads itself (data/; the patient's own files are in $(STAMP)): a changed table
+# re-runs the chapters that read it and, by READS_, those that read their outputs. The suite records every file a
+# chapter's processes open under data/ (RECORD_READS=<folder>: flatfoot.RECORD_READS_ENV) and checks this list.
+# every chapter: a dataset's file list (the default foot's patient.toml names its dataset); standing: its tables
+TABLES_ALL := $(patsubst data/%,%,$(wildcard data/datasets/*))
+STANDING_TABLES := materials.csv hyperelastic_laws.csv pressure_masks.csv anatomy/arch_stabilisers.csv \
+  anatomy/joints.csv
+TABLES_00 := segments.csv
+TABLES_01 := segments.csv anatomy/fascia.csv anatomy/ligaments.csv anatomy/tendons.csv anatomy/soft_tissue.csv
+TABLES_02 := anatomy/fascia.csv anatomy/ligaments.csv anatomy/tendon_waypoints.csv anatomy/tendons.csv
+TABLES_03 := materials.csv
+TABLES_04 := materials.csv hyperelastic_laws.csv phantom/bones.csv phantom/skin.csv
+TABLES_05 := $(STANDING_TABLES)
+TABLES_06 := $(STANDING_TABLES) anatomy/heel_pad.csv sensitivity_factors.csv validation_targets.csv
+TABLES_07 := $(STANDING_TABLES) arch_metrics.csv ptt_flatfoot.csv pttd_stage2.csv surgical_trends.csv surgical_variants.csv
 chapter = $(filter $(RUN)/$(1)_%,$(EXECUTED))
 $(foreach c,02 03 05 06 07,$(if $(call chapter,$(c)),$(eval $(call chapter,$(c)): $(foreach r,$(READS_$(c)),$(call chapter,$(r))))))
 $(foreach c,00 04 07,$(if $(call chapter,$(c)),$(eval $(call chapter,$(c)): | $(foreach r,$(AFTER_$(c)),$(call chapter,$(r))))))
+$(foreach c,00 01 02 03 04 05 06 07,$(if $(call chapter,$(c)),$(eval $(call chapter,$(c)): $(addprefix data/,$(TABLES_ALL) $(TABLES_$(c))))))
 
 # --- the book (Jupyter Book 1.x, execution off, MathJax served locally) ------------------------------------
 BOOK := book/_build/html/.built-$(PROFILE)-$(PATIENT_NAME)
@@ -157,4 +182,3 @@ kernels: | $(ENV)
 clean:
 	rm -rf build book/_build book/executed
 
-FORCE:

@@ -26,6 +26,8 @@ The names a user calls most are exported here::
 """
 
 import importlib
+import os
+import sys
 
 #: The names exported here → (module, name there). They load on first use (PEP 562), so that importing one module
 #: of the package — a spawned carving worker, `python -m flatfoot.execute` for every chapter — does not import
@@ -58,3 +60,37 @@ def __getattr__(name: str):
 
 def __dir__() -> list[str]:
     return sorted(set(globals()) | set(_EXPORTS))
+
+
+#: With this variable naming a folder, the process appends every file it opens under the project's ``data/`` to
+#: ``<folder>/<pid>.txt``, once each: how the suite finds which tables a chapter reads (its kernel and its Dask
+#: workers inherit the variable), to compare with the Makefile's ``TABLES_<chapter>``.
+RECORD_READS_ENV = "FLATFOOT_RECORD_READS"
+
+
+def _record_reads(folder: str) -> None:
+    data = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "data") + os.sep
+    record = os.path.join(folder, f"{os.getpid()}.txt")
+    seen, busy = set(), [False]
+
+    def hook(event: str, args: tuple) -> None:
+        if event != "open" or busy[0] or isinstance(args[0], int):
+            return
+        path = os.path.abspath(os.fsdecode(args[0]))
+        if not path.startswith(data) or path in seen:
+            return
+        seen.add(path)
+        busy[0] = True
+        try:
+            os.makedirs(folder, exist_ok=True)
+            with open(record, "a") as fh:
+                fh.write(path[len(data):] + "\n")
+        finally:
+            busy[0] = False
+
+    sys.addaudithook(hook)
+
+
+if os.environ.get(RECORD_READS_ENV):
+    _record_reads(os.environ[RECORD_READS_ENV])
+

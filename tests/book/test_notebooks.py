@@ -9,6 +9,7 @@ from __future__ import annotations
 import ast
 import dataclasses
 import json
+import os
 import re
 import shutil
 import subprocess
@@ -113,6 +114,60 @@ def test_parameter_cells_declare_where_and_which_profile_not_its_values():
                         "build_dir": "../build", "profile_overrides": {}}, nb
 
 
+def _chapter_database() -> tuple[dict[str, set[str]], dict[str, set[str]]]:
+    """From make's database (ci profile, the phantom): per chapter the data tables it lists (``TABLES_<nn>``) and
+    the chapters whose outputs it reads (its normal prerequisites)."""
+    db = make("-pnq", "execute", "PROFILE=ci", "PATIENT=build/patients/phantom", "DIGEST=no").stdout
+    every = set(re.search(r"^TABLES_ALL := (.*)$", db, re.M).group(1).split())
+    tables = {m.group(1): set(m.group(2).split()) | every
+              for m in re.finditer(r"^TABLES_(\d\d) := (.*)$", db, re.M)}
+    reads = {}
+    for m in re.finditer(r"^build/executed/ci/phantom/(\d\d)_\w+\.ipynb:([^|\n]*)", db, re.M):
+        reads[m.group(1)] = set(re.findall(r"executed/\S+/(\d\d)_\w+\.ipynb", m.group(2)))
+    return tables, reads
+
+
+def _tables_read_are_listed(recorded: Path, chapters: list[str]) -> None:
+    """Issue 38: every project table a chapter's processes opened (its kernel and Dask workers, recorded with
+    RECORD_READS) is one the Makefile lists for it, so a changed table re-runs it."""
+    tables, _ = _chapter_database()
+    assert list(recorded.glob("*/*.txt")), "the chapters' reads were not recorded"
+    for nb in chapters:
+        got = set().union(*[set(f.read_text().split()) for f in (recorded / nb).glob("*.txt")])
+        got = {g for g in got if not g.startswith("patients/")}  # the patient's own files: its digest
+        missing = sorted(got - tables[nb[:2]])
+        assert not missing, f"{nb} reads {missing}: add them to the Makefile's TABLES_{nb[:2]}"
+
+
+def _a_touched_table_re_runs_its_readers_and_what_reads_them(patient: str) -> None:
+    """Issue 38: with every chapter up to date, a table made newer leaves stale (``make -n``) exactly the chapters
+    that list it and those that read their outputs; one table of each set of readers is tried."""
+    tables, reads = _chapter_database()
+    by_readers = {}
+    for c, names in tables.items():
+        for t in names - {n for n in names if n.startswith("phantom/")}:  # the phantom's own inputs: its digest
+            by_readers.setdefault(t, set()).add(c)
+    tried = {}
+    for t, readers in sorted(by_readers.items()):
+        tried.setdefault(frozenset(readers), t)
+    for readers, t in tried.items():
+        expected = set(readers)
+        while True:
+            more = {c for c, r in reads.items() if r & expected} - expected
+            if not more:
+                break
+            expected |= more
+        path = paths.DATA / t
+        st = path.stat()
+        os.utime(path, (st.st_atime, st.st_mtime + 1e6))
+        try:
+            dry = make("-n", "execute", "PROFILE=ci", f"PATIENT={patient}", "DIGEST=no").stdout
+        finally:
+            os.utime(path, ns=(st.st_atime_ns, st.st_mtime_ns))
+        stale = set(re.findall(r"executing notebooks/(\d\d)_", dry))
+        assert stale == expected, f"{t}: make -n runs {sorted(stale)}, its readers and theirs are {sorted(expected)}"
+
+
 def _same_as_a_serial_run(patient: str, root: Path, names: list[str], tmp_path: Path) -> None:
     """Issue 36: chapter 7's variants, run on its local cluster of two one-thread workers, give every figure a
     serial run in this process (its BLAS and PARDISO on one thread too) gives, to the last bit."""
@@ -145,8 +200,9 @@ def test_notebooks_run_on_ci_profile(patient, patient_id, tmp_path):
         "NB_ARGS=-y '{profile_overrides: {book: {surgery_variants: [none, sham], converged_profile: \"\"}, "
         "surgery: {noise_runs: 0}}}'",
         "NOTEBOOKS=" + " ".join(f"notebooks/{nb}.ipynb" for nb in chapters)]
-    run = make("execute", "PROFILE=ci", f"PATIENT={patient}", *extra)
+    run = make("execute", "PROFILE=ci", f"PATIENT={patient}", f"RECORD_READS={tmp_path / 'reads'}", *extra)
     assert run.returncode == 0, run.stdout[-3000:] + run.stderr[-3000:]
+    _tables_read_are_listed(tmp_path / "reads", [nb for nb in chapters if f"notebooks/{nb}.ipynb" in run.stdout])
     assert "Passed unknown parameter" not in run.stdout + run.stderr  # papermill passes only what a cell declares
     for nb in chapters:
         got = summary(patient_id, nb)
@@ -243,6 +299,9 @@ def test_notebooks_run_on_ci_profile(patient, patient_id, tmp_path):
         assert s["body_mass_kg"] == 62.0 and s["foot_length_mm"] == pytest.approx(246.8, rel=0.01)
     again = make("execute", "PROFILE=ci", f"PATIENT={patient}", *extra)
     assert again.returncode == 0 and "executing" not in again.stdout, "nothing changed, so nothing may run again"
+    assert "executing" not in make("-n", "execute", "PROFILE=ci", f"PATIENT={patient}", *extra).stdout  # truthful
+    if patient_id == "phantom":
+        _a_touched_table_re_runs_its_readers_and_what_reads_them(patient)
 
 
 @pytest.mark.notebooks
