@@ -54,6 +54,7 @@ class BookParams:
     sensitivity_factors: tuple[str, ...] = ()  #: 06: factors of data/sensitivity_factors.csv to run; empty: all
     #: 07: the variants of data/surgical_variants.csv (with the sham control), each through chapters 1–3 and standing
     surgery_variants: tuple[str, ...] = ("none", "sham", "mco_4", "mco_8", "mco_12", "lcl_6", "lcl_8", "lcl_10")
+    articulated_flatfoot: bool = True  #: 07: the healthy and the PTTD foot also stand with their joints open
     workers: int = 2  #: 06, 07: runs at once (local Dask worker processes of one thread each; 1: in the kernel)
     #: 06, 07 and cohorts: a running Dask scheduler's address (e.g. tcp://host:8786) to run on instead of a local
     #: cluster; "": DASK_SCHEDULER_ADDRESS if set, else local

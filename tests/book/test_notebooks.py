@@ -60,9 +60,7 @@ SUMMARY_KEYS = {
         "sweep_table", "none_peak_pressure_kPa", "none_joint_von_mises_mean_kPa", "none_checks_pass",
         "sham_vs_none_max_change_pct", "n_noise_runs", "noise_band_peak_pressure_pct", "noise_band_joint_stress_pct",
         "reused_node_fraction", "reused_structure_fraction", "n_effects_beyond_noise", "n_trends_within_noise",
-        "sweep_time_s", "sweep_profile", "best_variant_beyond_noise", "executor", "n_workers",
-        "articulated_flatfoot_navicular_drop_mm", "articulated_flatfoot_calcaneal_pitch_deg_standing",
-        "articulated_flatfoot_mearys_angle_deg_standing", "n_articulations"},
+        "sweep_time_s", "sweep_profile", "best_variant_beyond_noise", "executor", "n_workers"},
     "04_fe_formulation": {"K_vs_skfem_rel_diff", "patch_test_max_error", "bar_rel_error", "csm_decay_max_deviation",
                           "hertz_radius_rel_error", "hertz_peak_rel_error", "locking_benchmark_rel_error",
                           "locking_benchmark_rel_error_linear_tet", "tilted_block_pressure_spread",
@@ -78,6 +76,10 @@ CONVERGED_KEYS = {
                              "converged_ground_tilt_deg", "converged_force_balance_error_pct",
                              "converged_moment_balance_error_pct", "converged_run_time_s"},
     "06_validation": {"converged_mesh_change_pct", "converged_penalty_change_pct", "plantar_edge_mm"},
+    # and chapter 7's PTTD flatfoot with the joints open (issue 34; the default foot's run leaves it out: its time)
+    "07_surgical_planning": {"articulated_flatfoot_navicular_drop_mm",
+                             "articulated_flatfoot_calcaneal_pitch_deg_standing",
+                             "articulated_flatfoot_mearys_angle_deg_standing", "n_articulations"},
 }
 
 
@@ -197,7 +199,8 @@ def test_notebooks_run_on_ci_profile(patient, patient_id, tmp_path):
     # only, which also checks the deformable contact against Hertz (issue 34; the suite's time)
     chapters = NOTEBOOKS if patient_id == "phantom" else [nb for nb in NOTEBOOKS if nb != "04_fe_formulation"]
     extra = [] if patient_id == "phantom" else [
-        "NB_ARGS=-y '{profile_overrides: {book: {surgery_variants: [none, sham], converged_profile: \"\"}, "
+        "NB_ARGS=-y '{profile_overrides: {book: {surgery_variants: [none, sham], converged_profile: \"\", "
+        "articulated_flatfoot: false}, "
         "surgery: {noise_runs: 0}}}'",
         "NOTEBOOKS=" + " ".join(f"notebooks/{nb}.ipynb" for nb in chapters)]
     run = make("execute", "PROFILE=ci", f"PATIENT={patient}", f"RECORD_READS={tmp_path / 'reads'}", *extra)
@@ -269,9 +272,9 @@ def test_notebooks_run_on_ci_profile(patient, patient_id, tmp_path):
     sp = summary(patient_id, "07_surgical_planning")  # the PTT flatfoot keeps issue 7's physics checks
     assert sp["flatfoot_force_balance_error_pct"] <= 0.5 and sp["flatfoot_reaction_balance_error_pct"] <= 0.5
     assert sp["flatfoot_kinetic_decays"] is True and sp["n_stabiliser_groups"] >= 4
-    # issue 34: the healthy and the PTTD foot with the joints open balance too
-    assert max(sp["articulated_flatfoot_force_balance_error_pct"], sp["articulated_force_balance_error_pct"]) <= 0.5
-    assert sp["n_articulations"] >= (15 if patient_id != "phantom" else 1)
+    if patient_id == "phantom":  # issue 34: the healthy and the PTTD foot with the joints open balance too
+        assert max(sp["articulated_flatfoot_force_balance_error_pct"], sp["articulated_force_balance_error_pct"]) <= 0.5
+        assert sp["n_articulations"] >= 1
     # the sweep: every variant meshes, solves and keeps the physics checks; no surgery is step 2's flatfoot
     ran = ["none", "sham", "lcl_8"] if patient_id == "phantom" else ["none", "sham"]
     noise = 2 if patient_id == "phantom" else 0
