@@ -66,7 +66,7 @@ book:                                    # the chapters' own studies (flatfoot.c
   step_check: true                       # 05: a check run at a ten times smaller step
   sensitivity_factors: []                # 06: empty: every factor of data/sensitivity_factors.csv
   surgery_variants: [none, sham, mco_4, mco_8, mco_12, lcl_6, lcl_8, lcl_10]
-  articulated_flatfoot: true              # 07: the healthy and the PTTD foot also stand with the joints open
+  articulated_flatfoot: true             # 07: the healthy and the PTTD foot also stand with the joints open
   workers: 2                             # 06, 07: studies' runs and variants at once (local Dask workers)
   scheduler: ""                          # 06, 07: a Dask scheduler's address instead ("": DASK_SCHEDULER_ADDRESS, else local)
   sweep_profile: converged               # 07: the chapter and its sweep on the converged profile
