@@ -117,7 +117,9 @@ def hertz_on_block(case: hertz.HertzCase = hertz.HertzCase(), h_pole_m: float = 
     values = np.zeros(len(dofs))
     values[2:3 * len(held):3] = -delta
     body = ContactBody(LinearBody(nodes, K), [itf])
-    res = newton.solve(newton.StaticProblem(body, None, dofs, values), steps=4, tol=1e-8)
+    # one increment: a linear body in frictionless penalty contact has a convex energy, so its minimum does not
+    # depend on the path (four increments gave the same radius and peak to 1e-9 in 69 iterations against 18)
+    res = newton.solve(newton.StaticProblem(body, None, dofs, values), steps=1, tol=1e-8)
     f = body.forces(res.u)["sphere_on_block"]
     force = float(f.sum())
     a_h = (3 * force * R / (4 * E_star)) ** (1 / 3)

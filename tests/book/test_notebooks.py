@@ -187,25 +187,98 @@ def _same_as_a_serial_run(patient: str, root: Path, names: list[str], tmp_path: 
         assert len(figures) > 30 and {k: alone[k] for k in figures} == {k: cluster[k] for k in figures}, name
 
 
+def _chapters(patient_id: str) -> list[str]:
+    """The chapters a smoke run executes. Chapter 4 (the FE verification, on reference meshes: the patient only
+    names its folder) and chapters 6 and 7 (the studies and the sweep: algorithms the phantom exercises in full,
+    with its measured pressures and an operation) run on the phantom only, for the suite's time; the default foot
+    runs chapters 0-3 and 5, the ones whose rules meet real bones (structures placed, joints opened, the mesh's
+    checks). The converged profile runs beside the ci one (ci_converged) on the phantom; the physiological one (8
+    min on the phantom at ci size) in tests/standing/test_physiological.py."""
+    if patient_id == "phantom":
+        return NOTEBOOKS
+    return [nb for nb in NOTEBOOKS if nb not in ("04_fe_formulation", "06_validation", "07_surgical_planning")]
+
+
+def _extra(patient_id: str) -> list[str]:
+    if patient_id == "phantom":
+        return []
+    return ["NB_ARGS=-y '{profile_overrides: {book: {converged_profile: \"\"}}}'",
+            "NOTEBOOKS=" + " ".join(f"notebooks/{nb}.ipynb" for nb in _chapters(patient_id))]
+
+
+#: smoke runs started in the background: patient id → (the make process, its folder)
+_BACKGROUND: dict[str, tuple[subprocess.Popen, Path]] = {}
+
+
+def _started(patient: str, patient_id: str, tmp_path_factory) -> str:
+    """Start ``patient``'s smoke run (make, in the background) unless it has been: the phantom's test starts the
+    default foot's beside its own, since both chains are mostly one-threaded and the machine has two cores."""
+    if patient_id not in _BACKGROUND:
+        folder = tmp_path_factory.mktemp(f"smoke_{patient_id}")
+        env = {k: v for k, v in os.environ.items() if not k.startswith("MAKE")}
+        with open(folder / "stdout", "w") as out, open(folder / "stderr", "w") as err:
+            proc = subprocess.Popen(["make", "--no-print-directory", "execute", "PROFILE=ci", f"PATIENT={patient}",
+                                     f"RECORD_READS={folder / 'reads'}", *_extra(patient_id)], cwd=paths.ROOT,
+                                    stdout=out, stderr=err, text=True, env=env)
+        _BACKGROUND[patient_id] = (proc, folder)
+    return patient_id
+
+
+def _finished(patient_id: str) -> subprocess.CompletedProcess:
+    """The background smoke run of ``patient_id`` (:func:`_started`), waited for."""
+    proc, folder = _BACKGROUND[patient_id]
+    proc.wait(timeout=1500)
+    return subprocess.CompletedProcess(proc.args, proc.returncode, (folder / "stdout").read_text(),
+                                       (folder / "stderr").read_text())
+
+
+def _studies_and_sweep(patient: str, root: Path, tmp_path: Path) -> None:
+    """Chapters 6 and 7 on the phantom at the ci profile: issue 7's validation and sweep checks."""
+    va = summary("phantom", "06_validation")
+    assert va["n_mesh_levels"] == 3 and va["settled_by_t_end"] is True and va["max_numerical_factor_change_pct"] < 1
+    assert va["studies_executor"] == "dask.distributed" and va["studies_n_workers"] == 2  # issue 36 (ci.yaml)
+    table = (root / va["sensitivity_table"]).read_text().splitlines()
+    assert len(table) == 1 + 1 + va["n_sensitivity_runs"] and va["n_sensitivity_runs"] == 5  # ci: 3 factors
+    assert (root / va["convergence_table"]).is_file() and (root / va["validation_table"]).is_file()
+    assert va["measured_available"] is True
+    sp = summary("phantom", "07_surgical_planning")  # the PTT flatfoot keeps issue 7's physics checks
+    assert sp["flatfoot_force_balance_error_pct"] <= 0.5 and sp["flatfoot_reaction_balance_error_pct"] <= 0.5
+    assert sp["flatfoot_kinetic_decays"] is True and sp["n_stabiliser_groups"] >= 4
+    # issue 34: the healthy and the PTTD foot with the joints open balance too
+    assert max(sp["articulated_flatfoot_force_balance_error_pct"], sp["articulated_force_balance_error_pct"]) <= 0.5
+    assert sp["n_articulations"] >= 1
+    # the sweep: every variant meshes, solves and keeps the physics checks; no surgery is step 2's flatfoot
+    ran, noise = ["none", "sham", "lcl_8"], 2
+    assert sp["n_variants"] == len(ran) and sp["n_variants_checks_pass"] == len(ran)
+    assert sp["operations_built"] is True and sp["n_trends_tested"] >= 3
+    assert sp["none_peak_pressure_kPa"] == pytest.approx(sp["flatfoot_peak_pressure_kPa"], rel=1e-9)
+    for v in ran:
+        assert sp[f"{v}_checks_pass"] is True and sp[f"{v}_force_balance_error_pct"] <= 0.5
+        assert sp[f"{v}_joint_von_mises_mean_kPa"] > 0
+    assert sp["best_variant"] == "lcl_8"
+    assert (root / sp["sweep_table"]).read_text().count("\n") == 1 + len(ran) + noise
+    assert sp["n_noise_runs"] == noise and sp["sweep_profile"] == "ci"
+    assert sp["executor"] == "dask.distributed" and sp["n_workers"] == 2  # ci.yaml: a local cluster of two
+    assert sp["sham_vs_none_max_change_pct"] == 0.0  # issue 35: the sham is the unoperated foot, to the last bit
+    # an operation is a morph of the unoperated foot: every node and structure kept
+    assert sp["reused_node_fraction"] == 1.0 and sp["reused_structure_fraction"] == 1.0
+    assert 0 < sp["noise_band_peak_pressure_pct"] < 1.0
+    _same_as_a_serial_run(patient, root, ["none", "lcl_8"], tmp_path)
+
+
 @pytest.mark.notebooks
 @pytest.mark.parametrize("patient,patient_id", [("build/patients/phantom", "phantom"),
                                                  ("data/patients/bodyparts3d_right_foot", "bodyparts3d_right_foot")])
-def test_notebooks_run_on_ci_profile(patient, patient_id, tmp_path):
-    # the surgical sweep's smoke test (ci.yaml: no surgery and LCL 8 mm) on the phantom; the default foot's ci
-    # chapter 2 places too few structures for an operation to say anything, so it runs no surgery only
-    # and the converged profile beside the ci one (ci_converged) on the phantom only: the suite's time (the
-    # physiological one, 8 min on the phantom at ci size, is not run here: tests/standing/test_physiological.py)
-    # chapter 4 (the FE verification, on reference meshes: the patient only names its folder) runs on the phantom
-    # only, which also checks the deformable contact against Hertz (issue 34; the suite's time)
-    chapters = NOTEBOOKS if patient_id == "phantom" else [nb for nb in NOTEBOOKS if nb != "04_fe_formulation"]
-    extra = [] if patient_id == "phantom" else [
-        "NB_ARGS=-y '{profile_overrides: {book: {surgery_variants: [none, sham], converged_profile: \"\", "
-        "articulated_flatfoot: false}, "
-        "surgery: {noise_runs: 0}}}'",
-        "NOTEBOOKS=" + " ".join(f"notebooks/{nb}.ipynb" for nb in chapters)]
-    run = make("execute", "PROFILE=ci", f"PATIENT={patient}", f"RECORD_READS={tmp_path / 'reads'}", *extra)
+def test_notebooks_run_on_ci_profile(patient, patient_id, tmp_path, tmp_path_factory):
+    chapters, extra = _chapters(patient_id), _extra(patient_id)
+    if patient_id == "phantom":  # the default foot's chain runs beside the phantom's (below)
+        _started("data/patients/bodyparts3d_right_foot", "bodyparts3d_right_foot", tmp_path_factory)
+        run = make("execute", "PROFILE=ci", f"PATIENT={patient}", f"RECORD_READS={tmp_path / 'reads'}", *extra)
+    else:
+        run = _finished(_started(patient, patient_id, tmp_path_factory))
+    reads = tmp_path / "reads" if patient_id == "phantom" else _BACKGROUND[patient_id][1] / "reads"
     assert run.returncode == 0, run.stdout[-3000:] + run.stderr[-3000:]
-    _tables_read_are_listed(tmp_path / "reads", [nb for nb in chapters if f"notebooks/{nb}.ipynb" in run.stdout])
+    _tables_read_are_listed(reads, [nb for nb in chapters if f"notebooks/{nb}.ipynb" in run.stdout])
     assert "Passed unknown parameter" not in run.stdout + run.stderr  # papermill passes only what a cell declares
     for nb in chapters:
         got = summary(patient_id, nb)
@@ -257,42 +330,13 @@ def test_notebooks_run_on_ci_profile(patient, patient_id, tmp_path):
     assert cli.returncode == 0, cli.stderr
     # the command writes the chapter's file from the saved stages (the profile from the build root's name)
     assert (tmp_path / "cli.feb").read_text() == (run_dir / st["febio_file"]).read_text()
-    va = summary(patient_id, "06_validation")  # issue 7's validation chapter on the ci profile
-    assert va["n_mesh_levels"] == 3 and va["settled_by_t_end"] is True and va["max_numerical_factor_change_pct"] < 1
-    assert va["studies_executor"] == "dask.distributed" and va["studies_n_workers"] == 2  # issue 36 (ci.yaml)
     root = paths.ROOT / "build" / "ci"
     if patient_id != "phantom":  # the lateral collateral ligaments: the sides in ligaments.csv let their straps past
         placed = (root / "runs" / patient_id / "02_connective_tissue" / "structures.csv").read_text().splitlines()
         names = {line.split(",", 1)[0] for line in placed[1:]}  # the fibula, which a lateral strap crossed (47deec0)
         assert {"anterior_talofibular", "posterior_talofibular", "calcaneofibular"} <= names, sorted(names)
-    table = (root / va["sensitivity_table"]).read_text().splitlines()
-    assert len(table) == 1 + 1 + va["n_sensitivity_runs"] and va["n_sensitivity_runs"] == 5  # ci: 3 factors
-    assert (root / va["convergence_table"]).is_file() and (root / va["validation_table"]).is_file()
-    assert va["measured_available"] is (patient_id == "phantom")
-    sp = summary(patient_id, "07_surgical_planning")  # the PTT flatfoot keeps issue 7's physics checks
-    assert sp["flatfoot_force_balance_error_pct"] <= 0.5 and sp["flatfoot_reaction_balance_error_pct"] <= 0.5
-    assert sp["flatfoot_kinetic_decays"] is True and sp["n_stabiliser_groups"] >= 4
-    if patient_id == "phantom":  # issue 34: the healthy and the PTTD foot with the joints open balance too
-        assert max(sp["articulated_flatfoot_force_balance_error_pct"], sp["articulated_force_balance_error_pct"]) <= 0.5
-        assert sp["n_articulations"] >= 1
-    # the sweep: every variant meshes, solves and keeps the physics checks; no surgery is step 2's flatfoot
-    ran = ["none", "sham", "lcl_8"] if patient_id == "phantom" else ["none", "sham"]
-    noise = 2 if patient_id == "phantom" else 0
-    assert sp["n_variants"] == len(ran) and sp["n_variants_checks_pass"] == len(ran)
-    assert sp["operations_built"] is (patient_id == "phantom") and sp["n_trends_tested"] >= (patient_id == "phantom")
-    assert sp["none_peak_pressure_kPa"] == pytest.approx(sp["flatfoot_peak_pressure_kPa"], rel=1e-9)
-    for v in ran:
-        assert sp[f"{v}_checks_pass"] is True and sp[f"{v}_force_balance_error_pct"] <= 0.5
-        assert sp[f"{v}_joint_von_mises_mean_kPa"] > 0
-    assert sp["best_variant"] == ("lcl_8" if patient_id == "phantom" else "none")
-    assert (root / sp["sweep_table"]).read_text().count("\n") == 1 + len(ran) + noise
-    assert sp["n_noise_runs"] == noise and sp["sweep_profile"] == "ci"
-    assert sp["executor"] == "dask.distributed" and sp["n_workers"] == 2  # ci.yaml: a local cluster of two
-    assert sp["sham_vs_none_max_change_pct"] == 0.0  # issue 35: the sham is the unoperated foot, to the last bit
-    if patient_id == "phantom":  # an operation is a morph of the unoperated foot: every node and structure kept
-        assert sp["reused_node_fraction"] == 1.0 and sp["reused_structure_fraction"] == 1.0
-        assert 0 < sp["noise_band_peak_pressure_pct"] < 1.0 and sp["n_trends_tested"] >= 3
-        _same_as_a_serial_run(patient, root, ["none", "lcl_8"], tmp_path)
+    else:
+        _studies_and_sweep(patient, root, tmp_path)
     s = summary(patient_id, "00_patient")
     assert s["n_bones"] == 28 and s["n_surfaces"] == 29
     assert s["kernels_pinned"] is True, s  # make's kernel pins reach the notebooks' kernel
@@ -303,7 +347,8 @@ def test_notebooks_run_on_ci_profile(patient, patient_id, tmp_path):
     again = make("execute", "PROFILE=ci", f"PATIENT={patient}", *extra)
     assert again.returncode == 0 and "executing" not in again.stdout, "nothing changed, so nothing may run again"
     assert "executing" not in make("-n", "execute", "PROFILE=ci", f"PATIENT={patient}", *extra).stdout  # truthful
-    if patient_id == "phantom":
+    if patient_id == "phantom":  # a touched table must not reach the default foot's make: wait for it first
+        _finished(_started("data/patients/bodyparts3d_right_foot", "bodyparts3d_right_foot", tmp_path_factory))
         _a_touched_table_re_runs_its_readers_and_what_reads_them(patient)
 
 
