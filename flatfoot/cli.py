@@ -155,7 +155,7 @@ def _export_febio(args) -> int:
     c = pipeline.load_stage(patient, "connective", root)
     mesh = pipeline.load_stage(patient, "mesh", root)
     sm = standing.build(mesh, c.tendons, patient.subject.body_weight_N, s.axes.up, profile.standing, static=True)
-    out = febio.write(args.out, sm, mesh, profile.standing, profile.name)
+    out = febio.write(args.out, sm, mesh, profile.standing, profile.name, mirrored=patient.mirrored)
     print(f"{out}: FEBio {febio.SPEC_VERSION} file of patient '{patient.id}', profile {profile.name}: "
           f"{len(mesh.nodes_mm):,} nodes, {len(mesh.tets):,} tets, {len(sm.plantar)} contact candidates, "
           f"push {sm.body_weight_N:.0f} N")

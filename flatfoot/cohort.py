@@ -92,7 +92,7 @@ def stage_task(patient_folder, stage: str, settings: pipeline.Settings, root, up
         pipeline.run_connective(p, pipeline.load_stage(p, "surfaces", root), settings, folder)
     else:
         pipeline.run_mesh(pipeline.load_stage(p, "surfaces", root), pipeline.load_stage(p, "connective", root),
-                          settings, folder, patient=p)
+                          settings, folder, patient=p, mirrored=p.mirrored)
     dt = time.perf_counter() - t0
     _mark(folder, key, time_s=dt)
     return {"key": key, "ran": True, "time_s": dt}

@@ -151,13 +151,14 @@ def run_connective(patient: Patient, s: Surfaces, settings: Settings, folder: Pa
 
 
 def run_mesh(s: Surfaces, c: Connective, settings: Settings, folder: Path, paraview: bool = True,
-             patient: Patient | None = None):
+             patient: Patient | None = None, mirrored: bool = False):
     """Chapter 3 into ``folder``: (mesh, PLC, TetGen's figures). ``patient``: whose own skin a refined sole is put
-    on (``settings.mesh.plantar_edge_mm``; without it, the refined sole stays on chapter 1's faces)."""
+    on (``settings.mesh.plantar_edge_mm``; without it, the refined sole stays on chapter 1's faces). ``mirrored``:
+    a left foot's, whose ParaView files are mirrored back to its frame (:func:`flatfoot.mesh.volume_io.save`)."""
     mesh, plc, info = volume.mesh_foot(s.skin, s.bones, c.structures, c.tendons, s.cut_point, s.cut_normal,
                                        s.axes.up, settings.mesh, settings.node_sets, s.scale,
                                        patient.skin if patient is not None else None)
-    volume_io.save(mesh, folder, paraview=paraview)
+    volume_io.save(mesh, folder, paraview=paraview, mirrored=mirrored)
     return mesh, plc, info
 
 
@@ -178,7 +179,7 @@ def mesh_beside(patient: Patient | str | Path, settings: Settings, root: str | P
     if settings.surface != this.surface or settings.connective != this.connective:
         s = run_surfaces(p, settings, stage_dir(p, "surfaces", root))
         _, c = run_connective(p, s, settings, stage_dir(p, "connective", root))
-    mesh, _, _ = run_mesh(s, c, settings, stage_dir(p, "mesh", root), patient=p)
+    mesh, _, _ = run_mesh(s, c, settings, stage_dir(p, "mesh", root), patient=p, mirrored=p.mirrored)
     return mesh
 
 
@@ -208,7 +209,7 @@ def run(patient: Patient | str | Path, settings: Settings, root: str | Path, unt
         done("connective", t0, ", ".join(f"{v} {k[2:]}" for k, v in out["connective"].items()))
     if last >= 2:
         t0 = time.perf_counter()
-        mesh, _, _ = run_mesh(s, c, settings, stage_dir(p, "mesh", root), patient=p)
+        mesh, _, _ = run_mesh(s, c, settings, stage_dir(p, "mesh", root), patient=p, mirrored=p.mirrored)
         out["mesh"] = {"n_nodes": int(len(mesh.nodes_mm)), "n_tets": int(len(mesh.tets))}
         done("mesh", t0, f"{len(mesh.nodes_mm):,} nodes, {len(mesh.tets):,} tets")
     if last >= 3:

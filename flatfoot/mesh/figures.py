@@ -18,7 +18,7 @@ from flatfoot.mesh.containers import (
     VolumeMesh,
 )
 from flatfoot.mesh.quality import dihedral_angles_deg, radius_edge_ratio  # noqa: E402
-from flatfoot.patient.frame import FootAxes  # noqa: E402
+from flatfoot.patient.frame import FootAxes, seen_from_above  # noqa: E402
 
 #: Colour per material in the section; bone is left out, so its place shows as a cavity.
 MATERIAL_COLOURS = {SOFT_TISSUE: "burlywood", "ligament": "firebrick", "tendon": "royalblue", "fascia": "gold"}
@@ -68,15 +68,16 @@ def cross_section(mesh: VolumeMesh, axes: FootAxes, path: str | Path, offsets_mm
     return Path(path)
 
 
-def plantar_nodes(mesh: VolumeMesh, axes: FootAxes, path: str | Path, title: str | None = None) -> Path:
+def plantar_nodes(mesh: VolumeMesh, axes: FootAxes, path: str | Path, title: str | None = None,
+                  side: str = "right") -> Path:
     """The contact candidates seen from above, as a footprint on a platform (heel at the bottom, toes up, so the
-    medial side of a right foot is on the left), coloured by tributary area (mm²)."""
+    medial side of a right foot is on the left, of a left foot on the right), coloured by tributary area (mm²)."""
     x = mesh.nodes_mm[mesh.node_sets["plantar"]]
-    u, v = axes.lengths(x), (x - axes.origin) @ axes.medial
+    u, (across, xlabel) = axes.lengths(x), seen_from_above((x - axes.origin) @ axes.medial, side)
     fig, ax = plt.subplots(figsize=(4.2, 6.5), dpi=130)
-    sc = ax.scatter(-v, u, c=mesh.plantar_area_mm2, s=6, cmap="viridis")
+    sc = ax.scatter(across, u, c=mesh.plantar_area_mm2, s=6, cmap="viridis")
     ax.set_aspect("equal")
-    ax.set_xlabel("medial ← → lateral (mm), seen from above")
+    ax.set_xlabel(xlabel + ", seen from above")
     ax.set_ylabel("heel → toes (mm)")
     ax.set_title(f"{len(x)} plantar nodes, {mesh.plantar_area_mm2.sum() / 100:.0f} cm²", fontsize=9)
     fig.colorbar(sc, ax=ax, label="tributary area (mm²)", shrink=0.7)

@@ -19,6 +19,7 @@ from pathlib import Path
 import meshio
 import numpy as np
 
+from flatfoot.geometry import mirror
 from flatfoot.io import atomic, paths
 from flatfoot.mesh.containers import VolumeMesh
 
@@ -31,10 +32,12 @@ def material_names(path: str | Path | None = None) -> list[str]:
         return [row["material"] for row in csv.DictReader(fh)]
 
 
-def save(mesh: VolumeMesh, folder, paraview: bool = True) -> dict[str, Path]:
+def save(mesh: VolumeMesh, folder, paraview: bool = True, mirrored: bool = False) -> dict[str, Path]:
     """Write ``volume_mesh.npz``, the legend and (``paraview``) ``.vtu``, ``.xdmf`` + ``.h5`` to ``folder``; returns
     the paths. Without the ParaView copies (a mesh for the next chapters only) the npz is not compressed: for 709k
-    tets 0.06 s instead of 1.9 s, 31 MB instead of 11 MB."""
+    tets 0.06 s instead of 1.9 s, 31 MB instead of 11 MB. ``mirrored``: the patient is a left foot built as its
+    mirror image; the ParaView copies are mirrored back to the patient's frame (the npz, read by the next chapters,
+    stays in the pipeline's)."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     sets = {f"set:{k}": v for k, v in mesh.node_sets.items()}
@@ -47,11 +50,12 @@ def save(mesh: VolumeMesh, folder, paraview: bool = True) -> dict[str, Path]:
     legend = {"region": {str(k + 1): n for k, n in enumerate(mesh.regions)},
               "material": {str(k + 1): n for k, n in enumerate(names)},
               "tendon": {str(k + 1): n.split(":", 1)[1] for k, n in enumerate(_tendon_sets(mesh))},
-              "units": {"coordinates": "mm", "plantar_area_mm2": "mm^2"}}
+              "units": {"coordinates": "mm", "plantar_area_mm2": "mm^2"},
+              "frame": "the patient's (a left foot mirrored back)" if mirrored else "the patient's"}
     out["legend"] = atomic.write_text(folder / f"{NAME}_legend.json", json.dumps(legend, indent=1) + "\n")
     if not paraview:
         return out
-    m = _meshio(mesh, names)
+    m = _meshio(mesh, names, mirrored)
     tmp = Path(tempfile.mkdtemp(prefix=f".{NAME}.", dir=folder))
     try:
         m.write(tmp / f"{NAME}.vtu")
@@ -69,11 +73,13 @@ def _tendon_sets(mesh: VolumeMesh) -> list[str]:
 
 
 def save_fields(mesh: VolumeMesh, path, point_data: dict[str, np.ndarray] | None = None,
-                cell_data: dict[str, np.ndarray] | None = None) -> Path:
+                cell_data: dict[str, np.ndarray] | None = None, mirrored: bool = False) -> Path:
     """One VTU of the mesh with extra node fields (n,) or (n, 3) and tet fields (m,), e.g. a solution for
-    ParaView, besides the region, material and node-set data of :func:`save`."""
-    m = _meshio(mesh, material_names())
-    m.point_data.update({k: np.asarray(v) for k, v in (point_data or {}).items()})
+    ParaView, besides the region, material and node-set data of :func:`save`. ``mirrored``: as :func:`save`; the
+    (n, 3) fields are vectors and are mirrored with the nodes."""
+    m = _meshio(mesh, material_names(), mirrored)
+    m.point_data.update({k: mirror.points(v, mirrored) if np.ndim(v) == 2 and np.shape(v)[1] == 3 else np.asarray(v)
+                         for k, v in (point_data or {}).items()})
     m.cell_data.update({k: [np.asarray(v)] for k, v in (cell_data or {}).items()})
     path = Path(path)
     with atomic.atomic_path(path) as tmp:
@@ -81,7 +87,7 @@ def save_fields(mesh: VolumeMesh, path, point_data: dict[str, np.ndarray] | None
     return path
 
 
-def _meshio(mesh: VolumeMesh, material_names: list[str]):
+def _meshio(mesh: VolumeMesh, material_names: list[str], mirrored: bool = False):
     unknown = sorted(set(mesh.materials) - set(material_names))
     if unknown:
         raise ValueError(f"materials {unknown} of the mesh are not in data/materials.csv")
@@ -96,7 +102,8 @@ def _meshio(mesh: VolumeMesh, material_names: list[str]):
     point["plantar_area_mm2"] = area
     for k, name in enumerate(_tendon_sets(mesh), 1):
         point["tendon"][mesh.node_sets[name]] = k
-    return meshio.Mesh(mesh.nodes_mm, [("tetra", mesh.tets.astype(np.int64))], point_data=point,
+    return meshio.Mesh(mirror.points(mesh.nodes_mm, mirrored),
+                       [("tetra", mirror.cells(mesh.tets, "tet4", mirrored).astype(np.int64))], point_data=point,
                        cell_data={"region": [(mesh.region + 1).astype(np.int32)], "material": [code[mesh.region]]})
 
 

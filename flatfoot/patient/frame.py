@@ -121,3 +121,14 @@ def plantar_frame(bones: dict[str, trimesh.Trimesh], head_radius_mm: float = 15.
     long -= (long @ up) * up
     long /= np.linalg.norm(long)
     return FootAxes(heel, up, long, np.cross(up, long))
+
+
+def seen_from_above(v_mm: np.ndarray, side: str) -> tuple[np.ndarray, str]:
+    """A plantar map's x and its label, the foot seen from above with the heel at the bottom (as a pressure
+    platform shows it): medial on the left for a right foot, on the right for a left one (the pipeline builds a
+    left foot as its mirror image, a right foot, so the same ``v_mm`` serves both). ``v_mm``: (n,) toward the
+    medial side (mm)."""
+    if side not in ("right", "left"):
+        raise ValueError(f"side = {side!r}: 'right' or 'left'")
+    v = np.asarray(v_mm, float)
+    return (-v, "medial ← → lateral (mm)") if side == "right" else (v, "lateral ← → medial (mm)")

@@ -20,8 +20,10 @@ static equilibrium: the 0.1 s run ends within 1e-6 % of it (chapter 5) — in FE
   candidates, ε = k n / Σ A_i, and FEBio runs that area form.
 - plot output of displacement, stress and contact pressure / gap / force.
 
-The coordinates are the mesh's own (chapter 3's frame, mm), written with 17 significant digits so that they
-read back bit for bit; units mm, N, MPa, s (tonne/mm³ densities), the convention of FEBio's biomechanics users.
+The coordinates are the mesh's own (chapter 3's frame, mm) — for a left foot, built as its mirror image, mirrored
+back to the patient's frame (:mod:`flatfoot.geometry.mirror`; the comment below says so) — written with 17
+significant digits so that they read back bit for bit; units mm, N, MPa, s (tonne/mm³ densities), the convention
+of FEBio's biomechanics users.
 An XML comment ``flatfoot-model`` carries what FEBio has no place for (the per-node penalty of eq. 4, the
 profile): :mod:`flatfoot.standing.febio_read` rebuilds the exact model from it; FEBio ignores it. A model FEBio
 cannot represent is refused with an error naming the part (:class:`FebioExportError`).
@@ -35,6 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from flatfoot.fe.hyperelastic import load_laws
+from flatfoot.geometry import mirror
 from flatfoot.io import atomic
 from flatfoot.mesh.node_sets import plantar_faces
 from flatfoot.mesh.volume import VolumeMesh
@@ -113,9 +116,10 @@ def _slabs(sm: StandingModel) -> tuple[np.ndarray, np.ndarray]:
     return np.vstack(box) @ R + g.pivot_m * 1e3, np.array([4, 5, 6, 7])
 
 
-def text(sm: StandingModel, mesh: VolumeMesh, params: StandingParams, profile: str = "") -> str:
-    """The ``.feb`` file's text (see the module docstring). Raises :class:`FebioExportError` listing every part
-    of the model FEBio cannot represent."""
+def text(sm: StandingModel, mesh: VolumeMesh, params: StandingParams, profile: str = "", mirrored: bool = False) -> str:
+    """The ``.feb`` file's text (see the module docstring); ``mirrored``: every point, vector and cell mirrored
+    back (a left foot). Raises :class:`FebioExportError` listing every part of the model FEBio cannot
+    represent."""
     problems = refusals(sm, params)
     if problems:
         raise FebioExportError("cannot write an FEBio 4.0 file of this model: " + "; ".join(problems))
@@ -123,6 +127,13 @@ def text(sm: StandingModel, mesh: VolumeMesh, params: StandingParams, profile: s
     n = len(m.nodes)
     plantar = np.asarray(sm.plantar)
     corners, top = _slabs(sm)
+
+    def P(xyz):  # every point and vector in the patient's frame
+        return mirror.points(xyz, mirrored)
+
+    def C(conn, kind):  # and every cell, still positively oriented
+        return mirror.cells(conn, kind, mirrored)
+
     names = sorted(set(sm.groups))
     mat_id = {name: i + 1 for i, name in enumerate(names)}
     ground_id, floor_id = len(names) + 1, len(names) + 2
@@ -132,7 +143,7 @@ def text(sm: StandingModel, mesh: VolumeMesh, params: StandingParams, profile: s
     joint_N_per_mm = JOINT_PENALTY * float(k.sum()) * 1e-3
     meta = {"profile": profile, "units": "mm, N, MPa, s", "penalty": params.penalty,
             "contact_k_N_per_mm": (k * 1e-3).tolist(), "ground_mass_kg": float(g.mass_kg),
-            "omega": float(m.constraints.omega), "body_weight_N": float(sm.body_weight_N)}
+            "omega": float(m.constraints.omega), "body_weight_N": float(sm.body_weight_N), "mirrored_x": mirrored}
     lines = ['<?xml version="1.0" encoding="ISO-8859-1"?>', f'<febio_spec version="{SPEC_VERSION}">',
              "<!-- flatfoot-model " + json.dumps(meta, separators=(",", ":")) + " -->",
              '  <Module type="solid"/>', "  <Control>", "    <analysis>STATIC</analysis>",
@@ -142,17 +153,17 @@ def text(sm: StandingModel, mesh: VolumeMesh, params: StandingParams, profile: s
              "  </Control>", "  <Material>"]
     lines += [_material(mat_id[name], name, sm, params) for name in names]
     lines += [f'    <material id="{i}" name="{name}" type="rigid body"><density>1e-9</density><center_of_mass>'
-              f"{_vec(g.pivot_m * 1e3)}</center_of_mass></material>"
+              f"{_vec(P(g.pivot_m * 1e3))}</center_of_mass></material>"
               for i, name in ((ground_id, "ground"), (floor_id, "floor"))]
     lines += ["  </Material>", "  <Mesh>", '    <Nodes name="foot">']
     lines += [f'      <node id="{i + 1}">{a:.17g},{b:.17g},{c:.17g}</node>'
-              for i, (a, b, c) in enumerate(mesh.nodes_mm.tolist())]
+              for i, (a, b, c) in enumerate(P(mesh.nodes_mm).tolist())]
     lines += ["    </Nodes>", '    <Nodes name="ground">']
-    lines += [f'      <node id="{n + i + 1}">{_vec(c)}</node>' for i, c in enumerate(corners)]
+    lines += [f'      <node id="{n + i + 1}">{_vec(c)}</node>' for i, c in enumerate(P(corners))]
     lines.append("    </Nodes>")
     eid, domains = 1, []
     for r, region in enumerate(mesh.regions):
-        tets = mesh.tets[mesh.region == r] + 1
+        tets = C(mesh.tets[mesh.region == r], "tet4") + 1
         if not len(tets):
             continue
         lines.append(f'    <Elements type="tet4" name="{region}">')
@@ -162,16 +173,17 @@ def text(sm: StandingModel, mesh: VolumeMesh, params: StandingParams, profile: s
         domains.append(f'    <SolidDomain name="{region}" mat="{sm.groups[r]}"/>')
     for j, name in enumerate(("ground", "floor")):
         lines += [f'    <Elements type="hex8" name="{name}">',
-                  f'      <elem id="{eid + j}">{_ints(np.arange(n + 1, n + 9) + 8 * j)}</elem>', "    </Elements>"]
+                  f'      <elem id="{eid + j}">{_ints(C(np.arange(n + 1, n + 9) + 8 * j, "hex8"))}</elem>',
+                  "    </Elements>"]
     lines.append(f'    <NodeSet name="fixed">{_ints(m.constraints.dofs[::3] // 3 + 1)}</NodeSet>')
     lines.append(f'    <NodeSet name="plantar">{_ints(plantar + 1)}</NodeSet>')
     tendons = [(name, mesh.node_sets[f"tendon:{name}"]) for name in sm.tendon_forces_N]
     lines += [f'    <NodeSet name="tendon_{name}">{_ints(nodes + 1)}</NodeSet>' for name, nodes in tendons]
-    faces = plantar[plantar_faces(mesh)]  # the mesh's boundary faces, their normals out of the foot
+    faces = C(plantar[plantar_faces(mesh)], "tri3")  # the mesh's boundary faces, their normals out of the foot
     lines.append('    <Surface name="sole">')
     lines += [f'      <tri3 id="{i + 1}">{a},{b},{c}</tri3>' for i, (a, b, c) in enumerate((faces + 1).tolist())]
     lines += ["    </Surface>", '    <Surface name="ground_top">',
-              f'      <quad4 id="1">{_ints(n + 1 + top)}</quad4>', "    </Surface>",
+              f'      <quad4 id="1">{_ints(C(n + 1 + top, "quad4"))}</quad4>', "    </Surface>",
               '    <SurfacePair name="sole_on_ground"><primary>sole</primary><secondary>ground_top</secondary>'
               "</SurfacePair>", "  </Mesh>", "  <MeshDomains>"]
     lines += domains + ['    <SolidDomain name="ground" mat="ground"/>', '    <SolidDomain name="floor" mat="floor"/>',
@@ -185,9 +197,9 @@ def text(sm: StandingModel, mesh: VolumeMesh, params: StandingParams, profile: s
                         f"<body_a>{ground_id}</body_a><body_b>{floor_id}</body_b><tolerance>0</tolerance>"
                         f"<force_penalty>{joint_N_per_mm:.17g}</force_penalty>"
                         f"<moment_penalty>{joint_N_per_mm * (sm.sole_length_m * 1e3) ** 2:.17g}</moment_penalty>"
-                        f"<joint_origin>{_vec(g.pivot_m * 1e3)}</joint_origin>"
-                        f"<translation_axis>{_vec(g.normal)}</translation_axis>"
-                        f"<transverse_axis>{_vec(g.tangents[0])}</transverse_axis>"
+                        f"<joint_origin>{_vec(P(g.pivot_m * 1e3))}</joint_origin>"
+                        f"<translation_axis>{_vec(P(g.normal))}</translation_axis>"
+                        f"<transverse_axis>{_vec(P(g.tangents[0]))}</transverse_axis>"
                         "<prescribed_translation>0</prescribed_translation>"
                         f'<force lc="1">{float(g.force_N):.17g}</force></rigid_connector>',
                         "  </Rigid>", "  <Loads>"]
@@ -197,7 +209,8 @@ def text(sm: StandingModel, mesh: VolumeMesh, params: StandingParams, profile: s
             raise FebioExportError(f"tendon '{name}': its nodes carry different forces (the file gives each "
                                    "tendon's nodes one nodal force); a node shared by two tendons?")
         lines.append(f'    <nodal_load name="{name}" type="nodal_force" node_set="tendon_{name}"><relative>0'
-                     f'</relative><value lc="1">{_vec(f[nodes[0]])}</value><shell_bottom>0</shell_bottom></nodal_load>')
+                     f'</relative><value lc="1">{_vec(P(f[nodes[0]]))}</value><shell_bottom>0</shell_bottom>'
+                     '</nodal_load>')
     lines += ["  </Loads>", "  <Contact>",
               '    <contact name="sole_ground" type="sliding-elastic" surface_pair="sole_on_ground">'
               f"<laugon>0</laugon><penalty>{eps_Pa_per_m * 1e-9:.17g}</penalty><auto_penalty>0</auto_penalty>"
@@ -213,11 +226,13 @@ def text(sm: StandingModel, mesh: VolumeMesh, params: StandingParams, profile: s
     return "\n".join(lines)
 
 
-def write(path: str | Path, sm: StandingModel, mesh: VolumeMesh, params: StandingParams, profile: str = "") -> Path:
-    """Write the ``.feb`` file (atomically: a failed export leaves no partial file). Returns the path."""
+def write(path: str | Path, sm: StandingModel, mesh: VolumeMesh, params: StandingParams, profile: str = "",
+          mirrored: bool = False) -> Path:
+    """Write the ``.feb`` file (atomically: a failed export leaves no partial file); ``mirrored``: a left foot's,
+    mirrored back to the patient's frame (:func:`text`). Returns the path."""
     path = Path(path)
     try:
-        content = text(sm, mesh, params, profile)
+        content = text(sm, mesh, params, profile, mirrored)
     except FebioExportError as err:
         raise FebioExportError(f"{path}: {err}") from None
     atomic.write_text(path, content)

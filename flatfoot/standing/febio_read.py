@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import json
 import xml.etree.ElementTree as ET
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -23,6 +23,7 @@ import scipy.sparse as sp
 from flatfoot.fe import assembly, constraints, contact, integrate
 from flatfoot.fe.materials import lame
 from flatfoot.fe.verification import face_areas
+from flatfoot.geometry import mirror
 from flatfoot.standing.febio import SPEC_VERSION
 from flatfoot.standing.model import StandingModel
 
@@ -246,6 +247,21 @@ def read(path: str | Path) -> FebFile:
                    fixed, loads, rfixed, joints, contacts, meta)
 
 
+def as_built(feb: FebFile) -> FebFile:
+    """The file in the frame the pipeline built it in: a left foot's file (``flatfoot-model`` comment
+    ``mirrored_x``), written mirrored back to the patient's frame, mirrored again (points, vectors, cells; exact,
+    :mod:`flatfoot.geometry.mirror`); any other file as it is."""
+    if not feb.meta.get("mirrored_x"):
+        return feb
+    kinds = {4: "tet4", 8: "hex8"}
+    parts = {name: (t, mirror.cells(c, kinds[c.shape[1]])) for name, (t, c) in feb.parts.items()}
+    surfaces = {name: mirror.cells(f, "tri3" if f.shape[1] == 3 else "quad4") for name, f in feb.surfaces.items()}
+    loads = [(name, ns, mirror.points(v)) for name, ns, v in feb.nodal_loads]
+    joints = [{**j, "origin_mm": mirror.points(j["origin_mm"]), "axis": mirror.points(j["axis"])} for j in feb.joints]
+    return replace(feb, nodes_mm=mirror.points(feb.nodes_mm), parts=parts, surfaces=surfaces, nodal_loads=loads,
+                   joints=joints)
+
+
 @dataclass
 class Rebuilt:
     """The solver's model rebuilt from a file, in the file's frame (SI)."""
@@ -312,9 +328,10 @@ def to_model(feb: FebFile) -> Rebuilt:
 def roundtrip(sm: StandingModel, path: str | Path, ours: integrate.State | None = None) -> dict:
     """The file at ``path`` (written from ``sm``) read back and rebuilt: the largest entry of K_file − K over the
     largest of K, and the static standing of both (largest displacement and contact-force differences over the
-    largest of ours). ``ours``: ``sm``'s static equilibrium, when already solved."""
+    largest of ours). ``ours``: ``sm``'s static equilibrium, when already solved. A left foot's file is compared
+    in the pipeline's frame (:func:`as_built`)."""
     feb = read(path)
-    rb = to_model(feb)
+    rb = to_model(as_built(feb))
     m = sm.model
     dK = float(abs(rb.model.K - m.K).max() / abs(m.K).max())
     st_ours = ours or sm.static_state or integrate.static_equilibrium(m)

@@ -16,6 +16,7 @@ from matplotlib.tri import Triangulation  # noqa: E402
 
 from flatfoot.fe.integrate import History  # noqa: E402
 from flatfoot.io import atomic  # noqa: E402
+from flatfoot.patient.frame import seen_from_above  # noqa: E402
 from flatfoot.standing.pressure import BANDS_KPA, SensorGrid  # noqa: E402
 
 
@@ -55,16 +56,17 @@ def _banded(ax, fig, mappable, label="pressure (kPa)"):
 
 
 def fig4a(s: np.ndarray, v_mm: np.ndarray, p_kPa: np.ndarray, length_mm: float, path: str | Path,
-          title: str | None = None) -> Path:
-    """The plantar nodes seen from above (heel at the bottom, medial on the left for a right foot): the outline in
-    grey, the nodes in contact coloured by pressure on the banded scale."""
+          title: str | None = None, side: str = "right") -> Path:
+    """The plantar nodes seen from above (heel at the bottom, medial on the left for a right foot, on the right for
+    a left one): the outline in grey, the nodes in contact coloured by pressure on the banded scale."""
     cmap, norm = _bands(empty_white=False)
     fig, ax = plt.subplots(figsize=(4.2, 6.5), dpi=130)
-    ax.scatter(-v_mm, s * length_mm, s=5, color="0.85")
+    x, xlabel = seen_from_above(v_mm, side)
+    ax.scatter(x, s * length_mm, s=5, color="0.85")
     on = p_kPa > 0
-    sc = ax.scatter(-v_mm[on], s[on] * length_mm, c=p_kPa[on], s=9, cmap=cmap, norm=norm)
+    sc = ax.scatter(x[on], s[on] * length_mm, c=p_kPa[on], s=9, cmap=cmap, norm=norm)
     ax.set_aspect("equal")
-    ax.set_xlabel("medial ← → lateral (mm)")
+    ax.set_xlabel(xlabel)
     ax.set_ylabel("from the heel (mm)")
     ax.set_title(f"nodal pressure, peak {p_kPa.max():.0f} kPa", fontsize=9)
     _banded(ax, fig, sc)
@@ -74,13 +76,13 @@ def fig4a(s: np.ndarray, v_mm: np.ndarray, p_kPa: np.ndarray, length_mm: float, 
 
 
 def pressure_map(s: np.ndarray, v_mm: np.ndarray, p_kPa: np.ndarray, length_mm: float, triangles: np.ndarray,
-                 path: str | Path, title: str | None = None) -> Path:
+                 path: str | Path, title: str | None = None, side: str = "right") -> Path:
     """Plantar pressure as pedobarography draws it: (a) the nodal pressure (kPa) interpolated linearly over the
     sole's triangles (``triangles``: rows of indices into the plantar nodes) on the banded scale, white below the
     first band; (b) the same nodes as dots, those in contact coloured. Seen from above, heel at the bottom, medial
-    on the left for a right foot."""
+    on the left for a right foot, on the right for a left one."""
     cmap, norm = _bands()
-    x, y = -np.asarray(v_mm, float), np.asarray(s, float) * length_mm
+    (x, xlabel), y = seen_from_above(v_mm, side), np.asarray(s, float) * length_mm
     fig, (a, b) = plt.subplots(1, 2, figsize=(7.6, 6.5), dpi=130, sharex=True, sharey=True)
     tri = Triangulation(x, y, np.asarray(triangles))
     top = max(float(p_kPa.max()), BANDS_KPA[-1])
@@ -94,7 +96,7 @@ def pressure_map(s: np.ndarray, v_mm: np.ndarray, p_kPa: np.ndarray, length_mm: 
     b.set_title(f"(b) nodes in contact: {int(on.sum())} of {len(on)}", fontsize=9)
     for ax in (a, b):
         ax.set_aspect("equal")
-        ax.set_xlabel("medial ← → lateral (mm)")
+        ax.set_xlabel(xlabel)
     a.set_ylabel("from the heel (mm)")
     _banded(b, fig, im)
     if title:
@@ -102,34 +104,36 @@ def pressure_map(s: np.ndarray, v_mm: np.ndarray, p_kPa: np.ndarray, length_mm: 
     return atomic.write_figure(fig, path, bbox_inches="tight")
 
 
-def _platform_panel(ax, grid: SensorGrid, heading: str):
+def _platform_panel(ax, grid: SensorGrid, heading: str, side: str):
     cmap, norm = _bands()
     P = np.where(grid.force_N > 0, grid.pressure_kPa, -1.0)
-    im = ax.pcolormesh(-grid.v_edges_mm, grid.u_edges_mm, P, cmap=cmap, norm=norm)
+    x, xlabel = seen_from_above(grid.v_edges_mm, side)
+    im = ax.pcolormesh(x, grid.u_edges_mm, P, cmap=cmap, norm=norm)
     ax.set_aspect("equal")
-    ax.set_xlabel("medial ← → lateral (mm)")
+    ax.set_xlabel(xlabel)
     ax.set_ylabel("from the heel (mm)")
     ax.set_title(f"{heading}{grid.pitch_mm:g} mm sensors: peak {grid.pressure_kPa.max():.0f} kPa, "
                  f"{grid.contact_area_cm2:.0f} cm²", fontsize=9)
     return im
 
 
-def platform(grid: SensorGrid, path: str | Path, title: str | None = None) -> Path:
-    """The sensor grid as a platform shows it: each sensor's pressure on the banded scale, empty sensors white."""
+def platform(grid: SensorGrid, path: str | Path, title: str | None = None, side: str = "right") -> Path:
+    """The sensor grid as a platform shows it: each sensor's pressure on the banded scale, empty sensors white
+    (seen from above as :func:`pressure_map`)."""
     fig, ax = plt.subplots(figsize=(4.2, 6.5), dpi=130)
-    _banded(ax, fig, _platform_panel(ax, grid, ""))
+    _banded(ax, fig, _platform_panel(ax, grid, "", side))
     if title:
         fig.text(0.01, 0.005, title, fontsize=5)
     return atomic.write_figure(fig, path, bbox_inches="tight")
 
 
 def fig4b(simulated: SensorGrid, measured: SensorGrid, path: str | Path, measured_label: str = "measured",
-          title: str | None = None) -> Path:
+          title: str | None = None, side: str = "right") -> Path:
     """Fig. 4 side by side: the simulated footprint on sensors (left) and the measured platform picture aligned to
-    its foot axis (right), on one banded scale and one length scale."""
+    its foot axis (right), on one banded scale and one length scale (seen from above as :func:`pressure_map`)."""
     fig, (a, b) = plt.subplots(1, 2, figsize=(8.4, 6.5), dpi=130, sharey=True)
-    _platform_panel(a, simulated, "(a) simulated,\n")
-    im = _platform_panel(b, measured, f"(b) {measured_label},\n")
+    _platform_panel(a, simulated, "(a) simulated,\n", side)
+    im = _platform_panel(b, measured, f"(b) {measured_label},\n", side)
     lo = min(simulated.u_edges_mm[0], measured.u_edges_mm[0])
     hi = max(simulated.u_edges_mm[-1], measured.u_edges_mm[-1])
     a.set_ylim(lo, hi)

@@ -330,7 +330,7 @@ def run_variant(patient_folder, variant: Variant, settings: pipeline.Settings, f
                 report.update(m.report)
                 report["reused_structure_fraction"] = 1.0
                 if variant.operation in SURGERY:
-                    volume_io.save(mesh, folder / "03_volume_mesh", paraview=True)
+                    volume_io.save(mesh, folder / "03_volume_mesh", paraview=True, mirrored=p.mirrored)
             times["time_morph_s"] = time.perf_counter() - t
     else:
         with _step(variant, "the operation and chapter 1 (surfaces)"):
@@ -346,7 +346,7 @@ def run_variant(patient_folder, variant: Variant, settings: pipeline.Settings, f
         times["time_connective_s"] = time.perf_counter() - t
         t = time.perf_counter()
         with _step(variant, "chapter 3 (volume mesh)"):
-            mesh, _, _ = pipeline.run_mesh(s, c, settings, folder / "03_volume_mesh")
+            mesh, _, _ = pipeline.run_mesh(s, c, settings, folder / "03_volume_mesh", mirrored=p.mirrored)
         times["time_volume_mesh_s"] = time.perf_counter() - t
         axes = frame.plantar_frame(bones)
         report.update(reused_node_fraction=0.0, reused_structure_fraction=0.0)

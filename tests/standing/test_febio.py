@@ -123,3 +123,56 @@ def test_felupe_solving_the_files_case_agrees_with_our_static_standing(block_foo
     rb_a = febio_read.to_model(febio_read.read(febio.write(tmp_path / "area.feb", sm_a, mesh, area)))
     with pytest.raises(ValueError, match="one penalty"):
         peer.solve(rb_a)
+
+
+def _signed_volumes(nodes: np.ndarray, tets: np.ndarray) -> np.ndarray:
+    a, b, c, d = (nodes[tets[:, k]] for k in range(4))
+    return np.einsum("ij,ij->i", np.cross(b - a, c - a), d - a) / 6.0
+
+
+def test_a_left_foots_file_is_the_mirror_image_and_reads_back_into_the_model_built(block_foot, tmp_path):  # noqa: F811
+    """Issue 38: a left foot is built as its mirror image (a right foot); its FEBio file is mirrored back to the
+    patient's frame — every node, load and axis x → −x, every element still positive, the sole's facets still
+    facing the ground — and reads back into the model the pipeline built, to the last bit."""
+    mesh, tendons = block_foot
+    params = standing.StandingParams()
+    sm = standing.build(mesh, tendons, 40.0, _tilted_up(), params, static=True)
+    right = febio_read.read(febio.write(tmp_path / "right.feb", sm, mesh, params, "test"))
+    path = febio.write(tmp_path / "left.feb", sm, mesh, params, "test", mirrored=True)
+    left = febio_read.read(path)
+    assert left.meta["mirrored_x"] is True and right.meta["mirrored_x"] is False
+    np.testing.assert_array_equal(left.nodes_mm, right.nodes_mm * [-1.0, 1.0, 1.0])
+    for name, (kind, conn) in left.parts.items():
+        if kind == "tet4":
+            assert (_signed_volumes(left.nodes_mm, conn) > 0).all(), name
+    hexes = left.parts["ground"][1]  # the slab: a positive hex has its bottom face's normal pointing into it
+    x = left.nodes_mm[hexes[0]]
+    assert np.cross(x[1] - x[0], x[3] - x[0]) @ (x[4] - x[0]) > 0
+    sole = left.surfaces["sole"]
+    n = np.cross(*(left.nodes_mm[sole[:, k]] - left.nodes_mm[sole[:, 0]] for k in (1, 2)))
+    axis = left.joints[0]["axis"]  # the ground's normal, mirrored: the sole faces against it
+    np.testing.assert_array_equal(axis, right.joints[0]["axis"] * [-1.0, 1.0, 1.0])
+    assert (n @ axis < 0).mean() > 0.9
+    for (_, _, f_left), (_, _, f_right) in zip(left.nodal_loads, right.nodal_loads):
+        np.testing.assert_array_equal(f_left, f_right * [-1.0, 1.0, 1.0])
+    rt = febio_read.roundtrip(sm, path)
+    assert rt["febio_roundtrip_K_rel_diff"] <= 1e-12 and rt["febio_roundtrip_u_rel_diff"] < 1e-9
+    np.testing.assert_array_equal(rt["rebuilt"].model.nodes, sm.model.nodes)
+    np.testing.assert_array_equal(rt["rebuilt"].model.f_ext, sm.model.f_ext)
+
+
+def test_a_left_foots_paraview_files_are_mirrored_back_with_positive_tets(block_foot, tmp_path):  # noqa: F811
+    import meshio
+
+    from flatfoot.mesh import volume_io
+
+    mesh, _ = block_foot
+    files = volume_io.save(mesh, tmp_path / "left", paraview=True, mirrored=True)
+    u = np.tile([1.0, 2.0, 3.0], (len(mesh.nodes_mm), 1))
+    vtu = volume_io.save_fields(mesh, tmp_path / "u.vtu", {"u_mm": u}, mirrored=True)
+    for path in (files["vtu"], vtu):
+        m = meshio.read(path)
+        np.testing.assert_array_equal(m.points, mesh.nodes_mm * [-1.0, 1.0, 1.0])
+        assert (_signed_volumes(m.points, m.cells_dict["tetra"]) > 0).all()
+    np.testing.assert_array_equal(meshio.read(vtu).point_data["u_mm"][0], [-1.0, 2.0, 3.0])
+    assert (volume_io.load(tmp_path / "left").nodes_mm == mesh.nodes_mm).all()  # the next chapters' copy: as built

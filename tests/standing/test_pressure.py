@@ -129,3 +129,29 @@ def test_the_medial_forefoot_share_counts_only_forefoot_load_medial_of_the_axis(
     assert pressure.medial_share(s, v, f) == pytest.approx(30.0)  # 20 + 10 of 100 N
     assert pressure.medial_share(s, v, f, "rearfoot") == pytest.approx(50.0)
     assert pressure.medial_share(s, v, np.zeros(5)) == 0.0
+
+
+def test_a_left_foots_plantar_maps_put_its_medial_side_on_the_right(tmp_path):
+    """Issue 38: seen from above, heel at the bottom, a right foot's medial side is on the left and a left foot's
+    on the right; the pipeline builds a left foot as its mirror image, so its maps draw the same ``v`` the other
+    way round, and say so on the axis."""
+    from matplotlib.image import imread
+
+    from flatfoot.patient.frame import seen_from_above
+    from flatfoot.standing import figures
+
+    v = np.array([-20.0, 0.0, 30.0])  # mm toward the medial side
+    x_right, label_right = seen_from_above(v, "right")
+    x_left, label_left = seen_from_above(v, "left")
+    assert x_right[2] < 0 < x_left[2] and np.array_equal(x_left, -x_right)
+    assert label_right.startswith("medial") and label_left.startswith("lateral")
+    with pytest.raises(ValueError, match="side = 'middle'"):
+        seen_from_above(v, "middle")
+    # one point in contact, on the medial side: its colour lands on the left half of a right foot's map
+    s, v, p = np.array([0.1, 0.5, 0.9]), np.array([-20.0, 0.0, 30.0]), np.array([0.0, 0.0, 400.0])
+    halves = {}
+    for side in ("right", "left"):
+        img = imread(figures.fig4a(s, v, p, 200.0, tmp_path / f"{side}.png", side=side))[..., :3]
+        coloured = np.argwhere((img.max(axis=2) - img.min(axis=2)) > 0.3)  # saturated pixels: the dot (and the bar)
+        halves[side] = coloured[:, 1].mean() / img.shape[1]
+    assert halves["right"] < halves["left"]

@@ -85,6 +85,19 @@ def test_a_left_foot_copy_gives_the_same_surfaces(phantom, phantom_result, tmp_p
         assert np.array_equal(r.bones[name].vertices, mesh.vertices) and np.array_equal(r.bones[name].faces, mesh.faces)
 
 
+@pytest.mark.slow
+def test_the_default_foot_mirrored_and_labelled_left_is_read_as_the_default_foot(default_patient, tmp_path):
+    """Issue 38, on the default foot: its mirror image labelled ``side = "left"`` enters chapter 1 as exactly the
+    right foot (x → −x twice is exact), so every chapter gives the right foot's figures; what leaves the pipeline
+    is mirrored back to the left foot's frame (tests/standing/test_febio.py) and its plantar maps are drawn as a left
+    foot's (tests/standing/test_pressure.py)."""
+    left = load_patient(write_copy(default_patient, tmp_path / "left", side="left"))
+    assert left.mirrored and not default_patient.mirrored
+    for name, mesh in [*default_patient.bones.items(), ("skin", default_patient.skin)]:
+        got = left.skin if name == "skin" else left.bones[name]
+        assert np.array_equal(got.vertices, mesh.vertices) and np.array_equal(got.faces, mesh.faces), name
+
+
 def _same_result(a, b, volume_tol_pct: float, node_tol: float):
     """Same surfaces up to round-off: volumes per surface, total nodes (a surface near a growth threshold
     may be simplified one step finer in one frame than in the other), the cut height."""
