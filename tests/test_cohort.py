@@ -50,7 +50,7 @@ def stand_ins(monkeypatch):
 
     monkeypatch.setattr(pipeline, "run_surfaces", stage("surfaces"))
     monkeypatch.setattr(pipeline, "run_connective", stage("connective"))
-    monkeypatch.setattr(pipeline, "run_mesh", lambda s, c, settings, folder, patient=None:
+    monkeypatch.setattr(pipeline, "run_mesh", lambda s, c, settings, folder, patient=None, mirrored=False:
                         stage("mesh")(patient, folder))
     monkeypatch.setattr(pipeline, "load_stage", lambda *a, **k: None)
     monkeypatch.setattr(planning, "run_variant", variant)
