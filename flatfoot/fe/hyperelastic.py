@@ -88,9 +88,16 @@ def load_laws(path: str | Path | None = None) -> dict[str, HyperelasticLaw]:
     return out
 
 
-def _odot(A: np.ndarray, B: np.ndarray) -> np.ndarray:
-    """(A ⊙ B)_IJKL = ½ (A_IK B_JL + A_IL B_JK), (n, 3, 3, 3, 3)."""
-    return 0.5 * (np.einsum("nik,njl->nijkl", A, B) + np.einsum("nil,njk->nijkl", A, B))
+def _add_outer(out: np.ndarray, A: np.ndarray, B: np.ndarray, w: np.ndarray, scratch: np.ndarray) -> None:
+    """out += w (A ⊗ B), (A ⊗ B)_IJKL = A_IJ B_KL, with ``out`` and ``scratch`` (n, 9, 9) and w (n,)."""
+    n = len(A)
+    np.multiply((A.reshape(n, 9) * w[:, None])[:, :, None], B.reshape(n, 1, 9), out=scratch)
+    out += scratch
+
+
+def _spectral(Q: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """Σ_a w_a Q_a ⊗ Q_a (n, 3, 3) from the eigenvectors Q (n, 3, 3: columns) and the weights w (n, 3)."""
+    return (Q * w[:, None, :]) @ Q.transpose(0, 2, 1)
 
 
 def _divided_differences(c: np.ndarray, q: float) -> np.ndarray:
@@ -124,8 +131,8 @@ def stress_tangent(C: np.ndarray, J: np.ndarray, law: HyperelasticLaw, pressure:
     c, Q = np.linalg.eigh(C)
     g = J ** (-a / 3.0)
     T = np.sum(c ** (a / 2.0), axis=1)
-    Ci = np.einsum("nia,na,nja->nij", Q, 1.0 / c, Q)
-    A1 = np.einsum("nia,na,nja->nij", Q, c ** (a / 2.0 - 1.0), Q)
+    Ci = _spectral(Q, 1.0 / c)
+    A1 = _spectral(Q, c ** (a / 2.0 - 1.0))
     dev = A1 - (T / 3.0)[:, None, None] * Ci
     if pressure is None:
         p, pt = law.dU(J)
@@ -136,15 +143,20 @@ def stress_tangent(C: np.ndarray, J: np.ndarray, law: HyperelasticLaw, pressure:
         return S, None
     D = _divided_differences(c, a / 2.0 - 1.0)
     n = len(C)
-    M = np.einsum("nia,njb->nabij", Q, Q).reshape(n, 9, 9)  # rows: the pairs (a, b) of Q_a ⊗ Q_b
-    half = ((M.transpose(0, 2, 1) * D.reshape(n, 1, 9)) @ M).reshape(n, 3, 3, 3, 3)
-    dA1 = 0.5 * (half + half.transpose(0, 1, 2, 4, 3))
-    CixCi = np.einsum("nij,nkl->nijkl", Ci, Ci)
-    CioCi = _odot(Ci, Ci)
-    CC = (-(2.0 * mu / 3.0) * g[:, None, None, None, None]
-          * (np.einsum("nij,nkl->nijkl", dev, Ci) + np.einsum("nij,nkl->nijkl", Ci, A1))
-          + (4.0 * mu / a) * g[:, None, None, None, None] * (dA1 + (T / 3.0)[:, None, None, None, None] * CioCi)
-          + (J * (p + J * pt))[:, None, None, None, None] * CixCi - (2.0 * J * p)[:, None, None, None, None] * CioCi)
+    M = (Q[:, :, None, :, None] * Q[:, None, :, None, :]).reshape(n, 9, 9)  # Q_ia Q_jb: rows (i, j), cols (a, b)
+    CC = ((M * D.reshape(n, 1, 9)) @ M.transpose(0, 2, 1)).reshape(n, 3, 3, 3, 3)  # ½ of dA1 before symmetrising
+    CC += CC.transpose(0, 1, 2, 4, 3)
+    CC *= ((2.0 * mu / a) * g)[:, None, None, None, None]  # (4μ/α) g ∂C^{α/2−1}/∂C
+    flat, scratch = CC.reshape(n, 9, 9), M  # M is not needed any more: the scratch of the outer products
+    w = -(2.0 * mu / 3.0) * g
+    _add_outer(flat, dev, Ci, w, scratch)
+    _add_outer(flat, Ci, A1, w, scratch)
+    _add_outer(flat, Ci, Ci, J * (p + J * pt), scratch)
+    w = (4.0 * mu / a) * g * T / 3.0 - 2.0 * J * p  # the ⊙ term: ½ w (Ci_IK Ci_JL + Ci_IL Ci_JK)
+    half = scratch.reshape(n, 3, 3, 3, 3)
+    np.multiply((0.5 * w[:, None, None] * Ci)[:, :, None, :, None], Ci[:, None, :, None, :], out=half)
+    CC += half
+    CC += half.transpose(0, 1, 2, 4, 3)
     return S, CC
 
 

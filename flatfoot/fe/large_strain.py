@@ -115,7 +115,7 @@ class Body:
         if (J <= 0).any():
             bad = int(np.argmin(J))
             raise InvertedElement(f"{int((J <= 0).sum())} elements inverted (element {bad}: J = {J[bad]:.3g})")
-        C = np.einsum("eki,ekj->eij", F, F)
+        C = F.transpose(0, 2, 1) @ F
         ne = len(self.tets)
         S = np.empty((ne, 3, 3))
         CC = np.empty((ne, 3, 3, 3, 3)) if tangent else None
@@ -132,16 +132,18 @@ class Body:
             S[e], c = stress_tangent(C[e], J[e], law, pressure=pressure, tangent=tangent)
             if tangent:
                 CC[e] = c
-        P = np.einsum("eiM,eMJ->eiJ", F, S)
-        fe = np.einsum("e,eiJ,eaJ->eai", self.vol, P, self.G)
+        P = F @ S
+        fe = self.vol[:, None, None] * (self.G @ P.transpose(0, 2, 1))  # V g_aJ P_iJ at [e, a, i]
         f = np.bincount((3 * self.tets[:, :, None] + np.arange(3)).ravel(), weights=fe.ravel(),
                         minlength=self.n_dof)
         K = None
         if tangent:
-            FG = np.einsum("eiM,eaJ->eaiMJ", F, self.G).reshape(ne, 12, 9)  # F_iM g_aJ, rows (a, i)
-            geo = np.einsum("eaJ,eJL,ebL->eab", self.G, S, self.G)
-            mat = (FG @ CC.reshape(ne, 9, 9) @ FG.transpose(0, 2, 1)).reshape(ne, 4, 3, 4, 3).transpose(0, 1, 3, 2, 4)
-            blocks = self.vol[:, None, None, None, None] * (mat + geo[..., None, None] * np.eye(3))
+            FG = (F[:, None, :, :, None] * self.G[:, :, None, None, :]).reshape(ne, 12, 9)  # F_iM g_aJ, rows (a, i)
+            geo = self.G @ S @ self.G.transpose(0, 2, 1)
+            mat = (FG @ CC.reshape(ne, 9, 9) @ FG.transpose(0, 2, 1)).reshape(ne, 4, 3, 4, 3)  # [e, a, i, b, k]
+            mat += geo[:, :, None, :, None] * np.eye(3)[None, None, :, None, :]  # g_a S g_b δ_ik
+            mat *= self.vol[:, None, None, None, None]
+            blocks = mat.transpose(0, 1, 3, 2, 4)
             K = self.pattern.matrix(self.pattern.scatter(blocks))
             for c in couplings:
                 K = K + c
