@@ -51,7 +51,8 @@ def save(mesh: VolumeMesh, folder, paraview: bool = True, mirrored: bool = False
               "material": {str(k + 1): n for k, n in enumerate(names)},
               "tendon": {str(k + 1): n.split(":", 1)[1] for k, n in enumerate(_tendon_sets(mesh))},
               "units": {"coordinates": "mm", "plantar_area_mm2": "mm^2"},
-              "frame": "the patient's (a left foot mirrored back)" if mirrored else "the patient's"}
+              "frame": ("a left foot: the npz is the right foot the pipeline built, the ParaView files are mirrored "
+                        "back (x -> -x)") if mirrored else "the patient's"}
     out["legend"] = atomic.write_text(folder / f"{NAME}_legend.json", json.dumps(legend, indent=1) + "\n")
     if not paraview:
         return out
