@@ -120,12 +120,24 @@ def prepare_surfaces(patient: Patient, params: SurfaceParams | None = None, verb
     if generated:
         _log(f"soft-tissue envelope generated ({len(skin_raw.vertices)} nodes)", t0, verbose)
     skin, reports["skin"] = repair_surface(skin_raw, patient.skin_file or "generated envelope", closed=False)
+    axes = frame.foot_axes(repaired)
+    height = patient.shank_cut_height_mm or shank.default_cut_height_mm(axes, repaired, skin)
+    sole = shank.sole_height(axes, skin, {})
+    skin_top = float(axes.heights(skin.vertices).max() - sole)
+    if skin_top <= height:
+        raise SurfaceError(f"{patient.skin_file}: the skin does not reach the cut height ({height:.1f} mm above the "
+                           f"sole; it ends at {skin_top:.1f} mm); lower [shank] cut_height_mm in "
+                           f"{patient.toml_path.name} or give a longer skin")
+    # only what the skin reaches up to counts: a long shank bone (the BodyParts3D tibia is whole) is cut below the
+    # skin's top anyway, and a generated envelope ends a margin above the shank cut
     for name, mesh in repaired.items():
-        sample = mesh.vertices[:: max(1, len(mesh.vertices) // 200)]
-        outside = float((proximity.signed_gap(sample, skin) > 0).mean())
+        below = mesh.vertices[axes.heights(mesh.vertices) - sole <= skin_top]
+        sample = below[:: max(1, len(below) // 200)]
+        outside = float((proximity.signed_gap(sample, skin) > 0).mean()) if len(below) else 1.0
         if outside > params.max_outside_fraction:
-            raise SurfaceError(f"{patient.bone_files[name]}: the bone lies {outside:.0%} outside the skin "
-                               f"({patient.skin_file}); both must be segmented from the same scan, in one frame")
+            where = patient.skin_file or "the generated envelope"
+            raise SurfaceError(f"{patient.bone_files[name]}: the bone lies {outside:.0%} outside the skin ({where}); "
+                               "both must be segmented from the same scan, in one frame")
     _log("repaired", t0, verbose)
     table_seg = canon.segment_table()
     if params.keep_phalanges_separate:
@@ -135,17 +147,12 @@ def prepare_surfaces(patient: Patient, params: SurfaceParams | None = None, verb
     if edit is not None:
         segs, skin, edit_report = edit(segs, skin)
         _log("surfaces edited", t0, verbose)
+        height = patient.shank_cut_height_mm or shank.default_cut_height_mm(axes, repaired, skin)  # the edited skin's
+        sole = shank.sole_height(axes, skin, {})
+        skin_top = float(axes.heights(skin.vertices).max() - sole)
     raw_nodes = {n: len(m.vertices) for n, m in segs.items()}
     raw_volume = {n: abs(m.volume) for n, m in segs.items()}
     _log(f"{len(segs)} segments", t0, verbose)
-    axes = frame.foot_axes(repaired)
-    height = patient.shank_cut_height_mm or shank.default_cut_height_mm(axes, repaired, skin)
-    sole = shank.sole_height(axes, skin, {})
-    skin_top = float(axes.heights(skin.vertices).max() - sole)
-    if skin_top <= height:
-        raise SurfaceError(f"{patient.skin_file}: the skin does not reach the cut height ({height:.1f} mm above the "
-                           f"sole; it ends at {skin_top:.1f} mm); lower [shank] cut_height_mm in "
-                           f"{patient.toml_path.name} or give a longer skin")
     # keep the shank a little above the cut until the final cut, but open the skin there in any case
     top = float(axes.origin @ axes.up + sole + min(height + params.trim_margin_mm, (height + skin_top) / 2))
     for name in ("tibia", "fibula"):

@@ -98,6 +98,26 @@ def test_the_default_foot_mirrored_and_labelled_left_is_read_as_the_default_foot
         assert np.array_equal(got.vertices, mesh.vertices) and np.array_equal(got.faces, mesh.faces), name
 
 
+def _shank_150_mm_longer(name, m):
+    """The tibia and fibula stretched 150 mm up past the skin's top (their top 5 mm moved): a whole shank bone, as
+    BodyParts3D's, of which most lies above the skin."""
+    if name not in ("tibia", "fibula"):
+        return m
+    v = m.vertices.copy()
+    v[v[:, 2] > v[:, 2].max() - 5.0, 2] += 150.0
+    return trimesh.Trimesh(v, m.faces, process=False)
+
+
+def test_a_shank_bone_reaching_far_above_the_skin_is_cut_not_refused(phantom, tmp_path):
+    """Issue 38, item 4: only what lies below the skin's top is checked against the skin (the default foot's tibia
+    is whole: 70 % of it lay above its generated envelope and the bones-only path was refused)."""
+    long = load_patient(write_copy(phantom, tmp_path / "long", edit=_shank_150_mm_longer))
+    assert long.bones["tibia"].vertices[:, 2].max() > long.skin.vertices[:, 2].max() + 100.0
+    r = surfaces.prepare_surfaces(long, CI, verbose=False)
+    assert surfaces.acceptance(r, CI)["met"].all()
+    assert r.bones["tibia"].vertices[:, 2].max() < long.skin.vertices[:, 2].max()
+
+
 def _same_result(a, b, volume_tol_pct: float, node_tol: float):
     """Same surfaces up to round-off: volumes per surface, total nodes (a surface near a growth threshold
     may be simplified one step finer in one frame than in the other), the cut height."""
