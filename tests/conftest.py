@@ -73,11 +73,16 @@ def in_background(fn, *args):
     return future
 
 
+def make_command(*args: str) -> tuple[list[str], dict[str, str]]:
+    """The project's make with ``args`` and its environment (without the calling make's flags, so the Makefile's own
+    defaults hold), to run in ``paths.ROOT``."""
+    return ["make", "--no-print-directory", *args], {k: v for k, v in os.environ.items() if not k.startswith("MAKE")}
+
+
 def make(*args: str) -> subprocess.CompletedProcess:
-    """Run the project's make (without the calling make's flags, so the Makefile's own defaults hold)."""
-    env = {k: v for k, v in os.environ.items() if not k.startswith("MAKE")}
-    return subprocess.run(["make", "--no-print-directory", *args], cwd=paths.ROOT, capture_output=True, text=True,
-                          env=env, timeout=900)
+    """Run the project's make (:func:`make_command`)."""
+    cmd, env = make_command(*args)
+    return subprocess.run(cmd, cwd=paths.ROOT, capture_output=True, text=True, env=env, timeout=900)
 
 
 def grid_box(lo, hi, h: float) -> trimesh.Trimesh:

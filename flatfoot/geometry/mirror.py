@@ -13,7 +13,7 @@ import numpy as np
 #: x → −x
 MIRROR_X = np.array([-1.0, 1.0, 1.0])
 #: per cell type: the corner order that keeps a mirrored cell positively oriented
-_REVERSED = {"tet4": [0, 2, 1, 3], "tri3": [0, 2, 1], "quad4": [0, 3, 2, 1], "hex8": [0, 3, 2, 1, 4, 7, 6, 5]}
+_REVERSED = {"tet4": [0, 2, 1, 3], "tri3": [2, 1, 0], "quad4": [0, 3, 2, 1], "hex8": [0, 3, 2, 1, 4, 7, 6, 5]}
 
 
 def points(xyz: np.ndarray, on: bool = True) -> np.ndarray:

@@ -43,6 +43,7 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
+from flatfoot.geometry import mirror as mirror_x
 from flatfoot.io import datasets
 from flatfoot.patient import bones as canon
 from flatfoot.patient import frame
@@ -213,11 +214,8 @@ def load_mesh(path: Path, what: str, scale_mm: float = 1.0, mirror: bool = False
         n = int((~np.isfinite(vertices)).any(axis=1).sum())
         _fail(path, f"{what}: {n} vertices have NaN or infinite coordinates; repair or re-export the mesh")
     mesh.merge_vertices()  # STL stores each triangle's corners separately
-    vertices = np.asarray(mesh.vertices, dtype=float) * scale_mm
-    faces = np.asarray(mesh.faces)
-    if mirror:
-        vertices[:, 0] *= -1.0
-        faces = faces[:, ::-1]  # a reflection flips orientation; keep normals outward
+    vertices = mirror_x.points(np.asarray(mesh.vertices, dtype=float) * scale_mm, mirror)
+    faces = mirror_x.cells(mesh.faces, "tri3", mirror)  # a reflection flips orientation; keep normals outward
     return trimesh.Trimesh(vertices, faces, process=False)
 
 

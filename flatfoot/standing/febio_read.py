@@ -253,8 +253,7 @@ def as_built(feb: FebFile) -> FebFile:
     :mod:`flatfoot.geometry.mirror`); any other file as it is."""
     if not feb.meta.get("mirrored_x"):
         return feb
-    kinds = {4: "tet4", 8: "hex8"}
-    parts = {name: (t, mirror.cells(c, kinds[c.shape[1]])) for name, (t, c) in feb.parts.items()}
+    parts = {name: (t, mirror.cells(c, t)) for name, (t, c) in feb.parts.items()}
     surfaces = {name: mirror.cells(f, "tri3" if f.shape[1] == 3 else "quad4") for name, f in feb.surfaces.items()}
     loads = [(name, ns, mirror.points(v)) for name, ns, v in feb.nodal_loads]
     joints = [{**j, "origin_mm": mirror.points(j["origin_mm"]), "axis": mirror.points(j["axis"])} for j in feb.joints]

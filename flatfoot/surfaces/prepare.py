@@ -85,6 +85,15 @@ def _envelope(patient: Patient, bones: dict[str, trimesh.Trimesh], params: Surfa
                                       thickness=pads)
 
 
+def _cut_and_sole(patient: Patient, axes: frame.FootAxes, bones: dict[str, trimesh.Trimesh],
+                  skin: trimesh.Trimesh) -> tuple[float, float, float]:
+    """The shank cut's height above the sole (given, or the default), the sole's height along ``axes.up`` and the
+    skin's top above the sole (mm)."""
+    height = patient.shank_cut_height_mm or shank.default_cut_height_mm(axes, bones, skin)
+    sole = shank.sole_height(axes, skin, {})
+    return height, sole, float(axes.heights(skin.vertices).max() - sole)
+
+
 def _untangled(name: str, mesh: trimesh.Trimesh) -> trimesh.Trimesh | None:
     """``mesh`` with any self-intersecting faces cut out and re-closed, or None if that fails or would
     change the surface noticeably (over 1 % of its volume or 5 % of its nodes: better simplify less)."""
@@ -121,9 +130,7 @@ def prepare_surfaces(patient: Patient, params: SurfaceParams | None = None, verb
         _log(f"soft-tissue envelope generated ({len(skin_raw.vertices)} nodes)", t0, verbose)
     skin, reports["skin"] = repair_surface(skin_raw, patient.skin_file or "generated envelope", closed=False)
     axes = frame.foot_axes(repaired)
-    height = patient.shank_cut_height_mm or shank.default_cut_height_mm(axes, repaired, skin)
-    sole = shank.sole_height(axes, skin, {})
-    skin_top = float(axes.heights(skin.vertices).max() - sole)
+    height, sole, skin_top = _cut_and_sole(patient, axes, repaired, skin)
     if skin_top <= height:
         raise SurfaceError(f"{patient.skin_file}: the skin does not reach the cut height ({height:.1f} mm above the "
                            f"sole; it ends at {skin_top:.1f} mm); lower [shank] cut_height_mm in "
@@ -147,9 +154,7 @@ def prepare_surfaces(patient: Patient, params: SurfaceParams | None = None, verb
     if edit is not None:
         segs, skin, edit_report = edit(segs, skin)
         _log("surfaces edited", t0, verbose)
-        height = patient.shank_cut_height_mm or shank.default_cut_height_mm(axes, repaired, skin)  # the edited skin's
-        sole = shank.sole_height(axes, skin, {})
-        skin_top = float(axes.heights(skin.vertices).max() - sole)
+        height, sole, skin_top = _cut_and_sole(patient, axes, repaired, skin)  # the edited skin's
     raw_nodes = {n: len(m.vertices) for n, m in segs.items()}
     raw_volume = {n: abs(m.volume) for n, m in segs.items()}
     _log(f"{len(segs)} segments", t0, verbose)

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import nbformat
 import pytest
-from conftest import make
+from conftest import make, make_command
 from threadpoolctl import threadpool_limits
 
 from flatfoot import config
@@ -215,11 +215,10 @@ def _started(patient: str, patient_id: str, tmp_path_factory) -> str:
     default foot's beside its own, since both chains are mostly one-threaded and the machine has two cores."""
     if patient_id not in _BACKGROUND:
         folder = tmp_path_factory.mktemp(f"smoke_{patient_id}")
-        env = {k: v for k, v in os.environ.items() if not k.startswith("MAKE")}
+        cmd, env = make_command("execute", "PROFILE=ci", f"PATIENT={patient}", f"RECORD_READS={folder / 'reads'}",
+                                *_extra(patient_id))
         with open(folder / "stdout", "w") as out, open(folder / "stderr", "w") as err:
-            proc = subprocess.Popen(["make", "--no-print-directory", "execute", "PROFILE=ci", f"PATIENT={patient}",
-                                     f"RECORD_READS={folder / 'reads'}", *_extra(patient_id)], cwd=paths.ROOT,
-                                    stdout=out, stderr=err, text=True, env=env)
+            proc = subprocess.Popen(cmd, cwd=paths.ROOT, stdout=out, stderr=err, text=True, env=env)
         _BACKGROUND[patient_id] = (proc, folder)
     return patient_id
 
