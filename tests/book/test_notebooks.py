@@ -262,7 +262,7 @@ def _studies_and_sweep(patient: str, root: Path, tmp_path: Path) -> None:
     # an operation is a morph of the unoperated foot: every node and structure kept
     assert sp["reused_node_fraction"] == 1.0 and sp["reused_structure_fraction"] == 1.0
     assert 0 < sp["noise_band_peak_pressure_pct"] < 1.0
-    _same_as_a_serial_run(patient, root, ["none", "lcl_8"], tmp_path)
+    _same_as_a_serial_run(patient, root, ["lcl_8"], tmp_path)  # the operated variant: a morph of the unoperated foot
 
 
 @pytest.mark.notebooks

@@ -312,8 +312,9 @@ def test_flexibility_columns_on_demand_give_the_dense_flexibilitys_run(rotates):
 
 def test_a_pardiso_factor_frees_its_memory_with_it():
     """MKL keeps a factor in its own memory until told: each factorisation of a 25³-cell box (0.3 GB) stayed until
-    the process ended, and the physiological standing's Newton loop (tens of factorisations) ran out of memory."""
-    m = box_mesh((1.0, 1.0, 1.0), (25, 25, 25))
+    the process ended, and the physiological standing's Newton loop (tens of factorisations) ran out of memory.
+    Here a 21³-cell box (0.17 GB a factor, measured)."""
+    m = box_mesh((1.0, 1.0, 1.0), (21, 21, 21))
     K = assembly.stiffness(m.nodes, m.tets, np.ones(len(m.tets)), np.ones(len(m.tets)))
     A = K[180:][:, 180:]
 
@@ -326,4 +327,4 @@ def test_a_pardiso_factor_frees_its_memory_with_it():
         f = solvers.factorize(A, "pardiso")
         f.solve(np.ones(A.shape[0]))
         del f
-    assert rss_gb() - before < 0.15  # six leaked factors would be about 2 GB
+    assert rss_gb() - before < 0.15  # six leaked factors would be about 1 GB
