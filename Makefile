@@ -141,7 +141,7 @@ TABLES_ALL := $(patsubst data/%,%,$(wildcard data/datasets/*))
 STANDING_TABLES := materials.csv hyperelastic_laws.csv pressure_masks.csv anatomy/arch_stabilisers.csv \
   anatomy/joints.csv
 TABLES_00 := segments.csv
-TABLES_01 := segments.csv anatomy/fascia.csv anatomy/ligaments.csv anatomy/tendons.csv anatomy/soft_tissue.csv
+TABLES_01 := segments.csv anatomy/fascia.csv anatomy/ligaments.csv anatomy/tendons.csv anatomy/tendon_waypoints.csv anatomy/soft_tissue.csv
 TABLES_02 := anatomy/fascia.csv anatomy/ligaments.csv anatomy/tendon_waypoints.csv anatomy/tendons.csv
 TABLES_03 := materials.csv
 TABLES_04 := materials.csv hyperelastic_laws.csv phantom/bones.csv phantom/skin.csv

@@ -28,9 +28,8 @@ from flatfoot.connective.structures import (
     ConnectiveParams,
     ConnectiveTissue,
     Structure,
-    foot_length,
-    foot_scale,
 )
+from flatfoot.patient.anatomy import foot_length, foot_scale
 
 __all__ = ["ConnectiveError", "ConnectiveParams", "ConnectiveTissue", "Structure", "build", "check", "foot_length",
            "foot_scale", "load_saved", "placement_order", "plug", "save", "strap", "table", "tube"]

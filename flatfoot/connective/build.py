@@ -28,7 +28,6 @@ from flatfoot.connective.structures import (
     ConnectiveParams,
     ConnectiveTissue,
     Structure,
-    foot_scale,
 )
 from flatfoot.patient import anatomy
 from flatfoot.patient.frame import plantar_frame
@@ -62,7 +61,7 @@ def build(bones: dict[str, trimesh.Trimesh], skin: trimesh.Trimesh, cut_point: n
     p = params or ConnectiveParams()
     t0 = time.perf_counter()
     axes = plantar_frame(bones)
-    scale = foot_scale(bones, axes)
+    scale = anatomy.foot_scale(bones, axes)
     segs = set(bones)
     ligs, tens, ways, fas = (anatomy.ligaments(segs, folder), anatomy.tendons(segs, folder),
                              anatomy.tendon_waypoints(segs, folder), anatomy.fascia(segs, folder))

@@ -10,7 +10,6 @@ import trimesh
 
 from flatfoot.connective import routing
 from flatfoot.connective.attachments import Patch
-from flatfoot.patient import anatomy
 from flatfoot.patient.frame import FootAxes
 
 
@@ -75,12 +74,3 @@ class ConnectiveTissue:
     summary: dict
 
 
-def foot_scale(bones: dict[str, trimesh.Trimesh], axes: FootAxes) -> float:
-    """Patient foot length / the reference foot length of the anatomy tables."""
-    return foot_length(bones, axes) / anatomy.REFERENCE_FOOT_LENGTH_MM
-
-
-def foot_length(bones: dict[str, trimesh.Trimesh], axes: FootAxes) -> float:
-    """Heel-to-toe length (mm) of the foot bones (all segments but tibia and fibula) along the plantar frame."""
-    s = np.concatenate([axes.lengths(m.vertices) for n, m in bones.items() if n not in ("tibia", "fibula")])
-    return float(s.max() - s.min())

@@ -14,16 +14,28 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+import trimesh
 
 from flatfoot.io import paths
 from flatfoot.patient.frame import FootAxes
 
 #: Length (mm) of the default BodyParts3D foot's bones, heel to toe tip along the plantar frame, for which the
 #: millimetre figures of the anatomy tables are written (measured on chapter 1's surfaces, paper profile, with
-#: ``connective.foot_length``).
+#: ``foot_length``).
 REFERENCE_FOOT_LENGTH_MM = 222.4
 
 SIDES = ("anterior", "posterior", "medial", "lateral", "dorsal", "proximal", "plantar", "distal")
+
+
+def foot_scale(bones: dict[str, trimesh.Trimesh], axes: FootAxes) -> float:
+    """Patient foot length / the reference foot length of the anatomy tables."""
+    return foot_length(bones, axes) / REFERENCE_FOOT_LENGTH_MM
+
+
+def foot_length(bones: dict[str, trimesh.Trimesh], axes: FootAxes) -> float:
+    """Heel-to-toe length (mm) of the foot bones (all segments but tibia and fibula) along the plantar frame."""
+    s = np.concatenate([axes.lengths(m.vertices) for n, m in bones.items() if n not in ("tibia", "fibula")])
+    return float(s.max() - s.min())
 
 
 class AnatomyError(ValueError):

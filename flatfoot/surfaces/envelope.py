@@ -7,7 +7,11 @@ shape against a tissue thickness t that varies over the foot: a uniform layer ev
 thicker around the shank, and plantar fat pads under the calcaneal tuberosity and under the metatarsal
 heads. The pads thicken the tissue only *below* the bone: their weight is the squared cosine between
 the downward direction and the direction from the nearest bone point, so the heel is not also padded
-sideways. Thicknesses are read from ``data/anatomy/soft_tissue.csv``, with their sources.
+sideways. Thicknesses are read from ``data/anatomy/soft_tissue.csv``, with their sources. The envelope also
+encloses a tube around the course of each tendon and fascia band (:mod:`flatfoot.surfaces.corridors`), of the
+structure's half-size plus the general layer, so that chapter 2 finds them room inside the skin as a real skin
+gives it. The tubes join the bones' layer by a smooth maximum, and the field is smoothed over one grid cell before
+its level set is taken: a sharp crease is where the simplified skin folds into itself.
 """
 
 from __future__ import annotations
@@ -17,12 +21,15 @@ from pathlib import Path
 
 import numpy as np
 import trimesh
+from scipy import ndimage
 
 from flatfoot.geometry import levelset, proximity
 from flatfoot.io import paths
 from flatfoot.patient import bones as canon
 from flatfoot.patient import frame
 from flatfoot.patient.frame import FootAxes
+from flatfoot.surfaces import corridors
+from flatfoot.surfaces.corridors import Course
 
 
 def tissue_table(path: Path | None = None) -> dict[str, float]:
@@ -33,10 +40,12 @@ def tissue_table(path: Path | None = None) -> dict[str, float]:
 
 def generate_envelope(bones: dict[str, trimesh.Trimesh], axes: FootAxes, top_mm: float,
                       spacing_mm: float = 2.0, thickness: dict[str, float] | None = None,
-                      pad_width_mm: float = 15.0) -> trimesh.Trimesh:
+                      pad_width_mm: float = 15.0, courses: list[Course] = ()) -> trimesh.Trimesh:
     """A closed, smooth soft-tissue surface around ``bones``, up to ``top_mm`` above the lowest bone point.
 
-    ``pad_width_mm`` is the radius over which a fat pad fades out in the plantar plane.
+    ``pad_width_mm`` is the radius over which a fat pad fades out in the plantar plane. ``courses``: structures
+    the envelope encloses with the general layer around their half-size (a tendon's continued up past the top and
+    joined to the shank, :func:`flatfoot.surfaces.corridors.points`).
     """
     t = dict(thickness or tissue_table())
     R = t.pop("closing_radius")
@@ -81,10 +90,43 @@ def generate_envelope(bones: dict[str, trimesh.Trimesh], axes: FootAxes, top_mm:
     general = np.where(shank, t["shank"], t["general"])
     thick = general + down * (np.maximum(t["heel_pad"] - general, 0) * heel
                               + np.maximum(t["metatarsal_pad"] - general, 0) * met * (1 - heel))
-    field = np.minimum(thick - sd_closed, top_mm - (axes.heights(P) - floor))  # flat top at top_mm
+    around = _around(courses, bones, P, axes, floor + top_mm + spacing_mm, t["general"], spacing_mm / 4)
+    field = smooth_max(thick - sd_closed, around, t["general"])
+    # smoothed over a grid cell: what creases remain between near-parallel tubes (the sole's) are rounded too
+    field = ndimage.gaussian_filter(field.reshape(shape), 1.0).ravel()
+    field = np.minimum(field, top_mm - (axes.heights(P) - floor))  # flat top at top_mm
     mesh = levelset.closed_level_set(field.reshape(shape), origin, spacing_mm)
     if mesh is None:
         raise ValueError("envelope: the level set is empty or not closed")
     parts = mesh.split(only_watertight=True)
     return max(parts, key=lambda p: p.volume) if len(parts) > 1 else mesh
 
+
+def _around(courses: list[Course], bones: dict[str, trimesh.Trimesh], P: np.ndarray, axes: FootAxes, top: float,
+            layer_mm: float, step_mm: float) -> np.ndarray:
+    """The level-set field (n,) of the union of the tubes of radius half-size + ``layer_mm`` around the points of
+    ``courses`` (:func:`flatfoot.surfaces.corridors.points`) and of the thinnest tendon's around the leg's section
+    between the tendons (:func:`flatfoot.surfaces.corridors.rims`); positive inside, −inf far from all."""
+    out = np.full(len(P), -np.inf)
+    tendons = [c for c in courses if c.to_shank]
+    groups = [(corridors.points(c, bones, axes, top, step_mm), c.radius_mm) for c in courses]
+    if tendons:
+        groups.append((corridors.rims(tendons, bones, axes, top, step_mm, 4 * step_mm),
+                       min(c.radius_mm for c in tendons)))
+    for pts, radius in groups:
+        if not len(pts):
+            continue
+        R = radius + layer_mm
+        near = np.all((P >= pts.min(axis=0) - R) & (P <= pts.max(axis=0) + R), axis=1)
+        d, _ = levelset.nearest(pts, P[near], 2 * R)
+        out[near] = smooth_max(out[near], R - d, layer_mm)
+    return out
+
+
+def smooth_max(a: np.ndarray, b: np.ndarray, k: float) -> np.ndarray:
+    """The union of two level sets (positive inside) with the crease where they meet rounded over about ``k``
+    (mm): max(a, b) + ⟨k − |a − b|⟩² / 4k, the polynomial smooth maximum (equal to max where |a − b| ≥ k). A sharp
+    crease between two tubes, or a tube and the bones' layer, is where a simplified skin folds."""
+    with np.errstate(invalid="ignore"):
+        h = np.maximum(k - np.abs(a - b), 0.0)
+    return np.maximum(a, b) + np.nan_to_num(h) ** 2 / (4 * k)

@@ -27,7 +27,7 @@ from flatfoot.interfaces import manifold
 from flatfoot.io import atomic, surface_io
 from flatfoot.patient import Patient, anatomy, frame
 from flatfoot.patient import bones as canon
-from flatfoot.surfaces import envelope, gaps, repair, segments, shank, simplify
+from flatfoot.surfaces import corridors, envelope, gaps, repair, segments, shank, simplify
 from flatfoot.surfaces.repair import SurfaceError, repair_surface
 
 
@@ -82,7 +82,7 @@ def _envelope(patient: Patient, bones: dict[str, trimesh.Trimesh], params: Surfa
     height = patient.shank_cut_height_mm or shank.default_cut_height_mm(axes, bones, None)
     deepest = max(v for k, v in pads.items() if k != "closing_radius")
     return envelope.generate_envelope(bones, axes, height + deepest + params.trim_margin_mm + 10.0,
-                                      thickness=pads)
+                                      thickness=pads, courses=corridors.courses(bones))
 
 
 def _cut_and_sole(patient: Patient, axes: frame.FootAxes, bones: dict[str, trimesh.Trimesh],

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import trimesh
+from conftest import DEFAULT_PATIENT, in_background
 
 from flatfoot import config, surfaces
 from flatfoot.io import surface_io
@@ -49,6 +50,26 @@ def rigid(angles_deg=(23.0, -41.0, 67.0), shift_mm=(312.0, -187.5, 1044.0)) -> n
     T = trimesh.transformations.euler_matrix(*np.radians(angles_deg), axes="sxyz")
     T[:3, 3] = shift_mm
     return T
+
+
+def _moved_in_metres(folder: str):
+    """Chapter 1 (paper profile) of the default foot rotated, shifted and written in metres (``rigid``)."""
+    moved = write_copy(load_patient(DEFAULT_PATIENT), Path(folder) / "moved_m", rigid(), unit="m", per_mm=1e-3)
+    return _prepare(str(moved))
+
+
+def _bones_only(phantom_folder: str, folder: str):
+    """The phantom without its skin, and its chapter 1 (ci budget)."""
+    p = load_patient(write_copy(load_patient(phantom_folder), Path(folder) / "bones_only", drop_skin=True))
+    return p, surfaces.prepare_surfaces(p, CI, verbose=False)
+
+
+@pytest.fixture(scope="module", autouse=True)
+def beside(default_dataset, phantom_dir, tmp_path_factory) -> dict:
+    """The module's two longest chapter-1 runs (80 and 60 s, most of it one-threaded), started in second processes
+    as the module begins, so they run beside its other tests (the machines have two cores)."""
+    return {"moved_in_metres": in_background(_moved_in_metres, str(tmp_path_factory.mktemp("moved"))),
+            "bones_only": in_background(_bones_only, str(phantom_dir), str(tmp_path_factory.mktemp("bones_only")))}
 
 
 @pytest.fixture(scope="module")
@@ -147,7 +168,7 @@ def _prepare(folder: str):
 
 
 @pytest.mark.slow
-def test_default_foot_moved_and_in_metres_matches_the_default_foot(default_patient, default_paper_surfaces, tmp_path):
+def test_default_foot_moved_and_in_metres_matches_the_default_foot(default_paper_surfaces, beside):
     """The default foot and a rotated, translated copy given in metres, at the paper profile: both meet every
     criterion of issue 3, with the same surfaces.
 
@@ -155,8 +176,7 @@ def test_default_foot_moved_and_in_metres_matches_the_default_foot(default_patie
     the pose (on grids aligned with the scan the lateral cuneiform lost 8.7 % in one pose and 10.8 % in the other).
     What remains is round-off, and simplification taking a surface one step finer in one pose than the other.
     """
-    moved_folder = write_copy(default_patient, tmp_path / "moved_m", rigid(), unit="m", per_mm=1e-3)
-    base, r = default_paper_surfaces, _prepare(str(moved_folder))
+    base, r = default_paper_surfaces, beside["moved_in_metres"].result()
     for result in (base, r):
         checks = surfaces.acceptance(result, PAPER)
         assert checks["met"].all(), checks[~checks["met"]].to_string()
@@ -233,14 +253,14 @@ def test_a_self_intersecting_bone_is_repaired(phantom, tmp_path):
     assert r.summary["n_intersecting_faces"] == 0 and r.table.loc["cuboid", "self_intersections_removed"] > 0
 
 
-def test_a_bones_only_folder_gets_a_generated_envelope(phantom, tmp_path):
-    """No skin: a closed soft-tissue envelope with fat pads (data/anatomy/soft_tissue.csv) is generated."""
+def test_a_bones_only_folder_gets_a_generated_envelope(beside):
+    """No skin: a closed soft-tissue envelope with fat pads (data/anatomy/soft_tissue.csv) is generated, and it
+    holds every tendon's and fascia band's course with the general layer around it (issue 38, item 4)."""
     from flatfoot.patient import frame
-    from flatfoot.surfaces import envelope
+    from flatfoot.surfaces import corridors, envelope
 
-    p = load_patient(write_copy(phantom, tmp_path / "bones_only", drop_skin=True))
+    p, r = beside["bones_only"].result()
     assert p.skin is None
-    r = surfaces.prepare_surfaces(p, CI, verbose=False)
     assert r.summary["envelope_generated"]
     # all but Hausdorff: at the ci budget the generated envelope (built fine) is simplified 1.9 mm from its source
     checks = surfaces.acceptance(r, CI).drop("largest Hausdorff distance of simplification (mm)")
@@ -258,3 +278,19 @@ def test_a_bones_only_folder_gets_a_generated_envelope(phantom, tmp_path):
         v = r.bones[f"metatarsal_{k}"].vertices
         near = v[np.linalg.norm(v - head, axis=1) < 15.0]
         assert tissue_below(near[np.argmin(axes.heights(near))]) == pytest.approx(pads["metatarsal_pad"], abs=2.0)
+    courses = corridors.courses(r.bones)
+    assert len(courses) == 9 + 6
+    # every millimetre of each course: the structure inside the skin; and, away from its round ends (where the
+    # field's smoothing and the simplification cut most), the structure's half-size and the general layer R inside,
+    # less the skin's simplification (its Hausdorff distance, chapter 1's table), the level set's 2 mm grid cell and
+    # the smoothing's pull on a tube of radius R, σ²/2R (σ = one cell)
+    for c in courses:
+        R = c.radius_mm + pads["general"]
+        pts = corridors.along(c.line_mm, 1.0)
+        depth = trimesh.proximity.signed_distance(r.skin, pts)  # > 0 inside
+        s = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))]
+        inner = (s > R) & (s < s[-1] - R)
+        slack = float(r.table.loc["skin", "hausdorff_mm"]) + 2.0 + 2.0**2 / (2 * R)
+        assert depth.min() >= c.radius_mm, (c.name, depth.min())
+        assert np.all(depth[inner] >= R - slack), (c.name, depth[inner].min(), slack)  # none: the Achilles' one point
+
