@@ -46,6 +46,15 @@ def signed_gap(points: np.ndarray, mesh: trimesh.Trimesh | pv.PolyData) -> np.nd
     return _distance(points, mesh, libigl.PSEUDONORMAL)
 
 
+def signed_gap_and_closest(points: np.ndarray, mesh: trimesh.Trimesh) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`signed_gap` ``(k,)`` and each point's closest point on ``mesh`` ``(k, 3)`` (mm)."""
+    points = np.ascontiguousarray(points, dtype=np.float64)
+    if len(points) == 0:
+        return np.empty(0), np.empty((0, 3))
+    V, F = _vertices_faces(mesh)
+    return libigl.signed_distance_and_closest(points, V, F, libigl.PSEUDONORMAL)
+
+
 def near_box(points: np.ndarray, bounds: np.ndarray, margin: float) -> np.ndarray:
     """Which ``points`` lie inside the axis-aligned box ``bounds`` (2×3) grown by ``margin`` on every side."""
     return np.all((points >= bounds[0] - margin) & (points <= bounds[1] + margin), axis=1)

@@ -20,6 +20,13 @@ def signed_distance(points: np.ndarray, V: np.ndarray, F: np.ndarray, kind) -> n
     return np.asarray(igl.signed_distance(points, V, F, kind)[0], dtype=float)
 
 
+def signed_distance_and_closest(points: np.ndarray, V: np.ndarray, F: np.ndarray,
+                                kind) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`signed_distance` ``(k,)`` and each point's closest point on the triangles ``(k, 3)``."""
+    S, _, C = igl.signed_distance(points, V, F, kind)[:3]
+    return np.asarray(S, dtype=float), np.asarray(C, dtype=float)
+
+
 class RayTree:
     """libigl's AABB tree of one surface's triangles, for first hits of rays."""
     def __init__(self, V: np.ndarray, F: np.ndarray):

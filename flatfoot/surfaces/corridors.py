@@ -19,9 +19,14 @@ from dataclasses import dataclass
 import numpy as np
 import trimesh
 
+from flatfoot.geometry import proximity
 from flatfoot.patient import anatomy
 from flatfoot.patient import bones as canon
 from flatfoot.patient.frame import FootAxes, plantar_frame
+
+#: soft tissue kept between a tendon's course and the bones it passes (mm; modelling choice, of the order of
+#: chapter 2's clearance between a structure and the bones)
+OFF_BONE_MM = 1.0
 
 
 @dataclass(frozen=True)
@@ -33,7 +38,8 @@ class Course:
     to_shank: bool  #: a tendon: continues up to the shank cut from its last point
 
 
-def _extreme(x: np.ndarray, axes, spec: str) -> np.ndarray:
+def _extreme(x: np.ndarray, axes: FootAxes, spec: str) -> np.ndarray:
+    """The vertex of ``x`` (n, 3) farthest along the direction ``spec`` (:func:`flatfoot.patient.anatomy.direction`)."""
     return x[np.argmax(x @ anatomy.direction(axes, spec))]
 
 
@@ -62,7 +68,8 @@ def courses(bones: dict[str, trimesh.Trimesh]) -> list[Course]:
             + r * anatomy.direction(axes, row.insertion_side)
         marks = [_extreme(seg[w.bone], axes, w.extreme)
                  + float(w.offset_mm) * scale * anatomy.direction(axes, w.offset_direction) for w in steps.itertuples()]
-        out.append(Course(row.tendon, np.vstack([start, *marks]), r, True))
+        line = off_bones(along(np.vstack([start, *marks]), 2.0), bones, r + OFF_BONE_MM)
+        out.append(Course(row.tendon, line, r, True))
     for row in anatomy.fascia().itertuples():
         if row.origin_bone not in seg or row.insertion_bone not in seg:
             continue
@@ -71,6 +78,34 @@ def courses(bones: dict[str, trimesh.Trimesh]) -> list[Course]:
         end = _extreme(seg[row.insertion_bone], axes, "posterior+plantar")
         out.append(Course(row.band, np.vstack([end, lane]), 0.5 * float(row.width_mm) * scale, False))
     return out
+
+
+def off_bones(line: np.ndarray, bones: dict[str, trimesh.Trimesh], clear_mm: float, passes: int = 3) -> np.ndarray:
+    """``line`` (k, 3) with its inner points moved out of the bones to ``clear_mm`` from them: each point nearer
+    (or inside) is put ``clear_mm`` off its closest bone point, on its own side (outside: away from it; inside:
+    through it), ``passes`` times (a move can bring a point near another bone). A straight course from an insertion
+    to a landmark cuts through the bones between (tibialis posterior through the talus); a tendon goes round them.
+    The ends stay."""
+    x = line.copy()
+    for _ in range(passes):
+        inner = x[1:-1]
+        gap, closest = np.full(len(inner), np.inf), np.zeros_like(inner)
+        for mesh in bones.values():
+            near = proximity.near_box(inner, mesh.bounds, clear_mm)
+            if not near.any():
+                continue
+            g, c = proximity.signed_gap_and_closest(inner[near], mesh)
+            idx = np.flatnonzero(near)
+            take = g < gap[idx]
+            gap[idx[take]], closest[idx[take]] = g[take], c[take]
+        move = gap < clear_mm
+        if not move.any():
+            break
+        away = inner[move] - closest[move]
+        side = np.where(gap[move] >= 0, 1.0, -1.0)
+        away *= (side / np.maximum(np.linalg.norm(away, axis=1), 1e-9))[:, None]
+        x[1:-1][move] = closest[move] + clear_mm * away
+    return x
 
 
 def points(course: Course, bones: dict[str, trimesh.Trimesh], axes: FootAxes, top: float,
