@@ -404,11 +404,7 @@ def _tendon(row, waypoints: pd.DataFrame, placer: _Placer, cut_point: np.ndarray
         placer.used[reserved[0]][reserved[1]] = False
     ins = _insertion(row, placer)
     bone, n, r, cand, order, room, lifts = ins.bone, ins.n, ins.r, ins.cand, ins.order, ins.room, ins.lifts
-    marks = []
-    for w in waypoints.itertuples():
-        xw = placer.bones[w.bone].vertices
-        tip = xw[np.argmax(xw @ anatomy.direction(axes, w.extreme))]
-        marks.append(tip + float(w.offset_mm) * scale * anatomy.direction(axes, w.offset_direction))
+    marks = [anatomy.waypoint_mark(placer.bones[w.bone].vertices, axes, scale, w) for w in waypoints.itertuples()]
     mesh_b = placer.bones[bone]
 
     def attempt(i, margin_factor, dense):
@@ -451,8 +447,7 @@ def _fascia_course(row, placer: _Placer, step_mm: float = 2.0) -> np.ndarray:
     (as :func:`_fascia` finds it) to the lowest vertex of its insertion bone."""
     axes, scale = placer.axes, placer.scale
     xa, xb = placer.bones[row.origin_bone].vertices, placer.bones[row.insertion_bone].vertices
-    tip = xa[np.argmax(xa @ anatomy.direction(axes, row.origin_extreme))]
-    start = tip + float(row.origin_offset_medial_mm) * scale * axes.medial
+    start = anatomy.fascia_lane(xa, axes, scale, row)
     end = xb[np.argmin(xb @ axes.up)]
     k = max(2, int(np.ceil(np.linalg.norm(end - start) / (step_mm * scale))) + 1)
     return start + np.linspace(0.0, 1.0, k)[:, None] * (end - start)

@@ -54,6 +54,24 @@ def direction(axes: FootAxes, spec: str) -> np.ndarray:
     return v / np.linalg.norm(v)
 
 
+def extreme(x: np.ndarray, axes: FootAxes, spec: str) -> np.ndarray:
+    """The vertex of ``x`` (n, 3) farthest along the direction ``spec`` (:func:`direction`)."""
+    return x[np.argmax(x @ direction(axes, spec))]
+
+
+def waypoint_mark(x: np.ndarray, axes: FootAxes, scale: float, waypoint) -> np.ndarray:
+    """A row of ``tendon_waypoints.csv`` on its bone's vertices ``x`` (n, 3): the vertex farthest along its
+    ``extreme``, moved ``offset_mm`` (× the foot's ``scale``) along its ``offset_direction`` (mm)."""
+    return extreme(x, axes, waypoint.extreme) + float(waypoint.offset_mm) * scale * direction(
+        axes, waypoint.offset_direction)
+
+
+def fascia_lane(x: np.ndarray, axes: FootAxes, scale: float, band) -> np.ndarray:
+    """A row of ``fascia.csv`` on its origin bone's vertices ``x`` (n, 3): the vertex farthest along its
+    ``origin_extreme``, moved ``origin_offset_medial_mm`` (× the foot's ``scale``) across the foot (mm)."""
+    return extreme(x, axes, band.origin_extreme) + float(band.origin_offset_medial_mm) * scale * axes.medial
+
+
 def _read(name: str, folder: Path | None) -> pd.DataFrame:
     path = Path(folder or paths.DATA / "anatomy") / name
     table = pd.read_csv(path, keep_default_na=False)

@@ -38,11 +38,6 @@ class Course:
     to_shank: bool  #: a tendon: continues up to the shank cut from its last point
 
 
-def _extreme(x: np.ndarray, axes: FootAxes, spec: str) -> np.ndarray:
-    """The vertex of ``x`` (n, 3) farthest along the direction ``spec`` (:func:`flatfoot.patient.anatomy.direction`)."""
-    return x[np.argmax(x @ anatomy.direction(axes, spec))]
-
-
 def courses(bones: dict[str, trimesh.Trimesh]) -> list[Course]:
     """Every tendon's and fascia band's course on these bones, by the landmark rules of chapter 2's placement
     (:mod:`flatfoot.connective.placement`): a tendon from a radius off its insertion bone's extreme vertex through
@@ -64,18 +59,16 @@ def courses(bones: dict[str, trimesh.Trimesh]) -> list[Course]:
         if row.insertion_bone not in seg or not set(steps.bone) <= set(seg):
             continue
         r = float(row.radius_mm) * scale
-        start = _extreme(seg[row.insertion_bone], axes, row.insertion_extreme) \
+        start = anatomy.extreme(seg[row.insertion_bone], axes, row.insertion_extreme) \
             + r * anatomy.direction(axes, row.insertion_side)
-        marks = [_extreme(seg[w.bone], axes, w.extreme)
-                 + float(w.offset_mm) * scale * anatomy.direction(axes, w.offset_direction) for w in steps.itertuples()]
+        marks = [anatomy.waypoint_mark(seg[w.bone], axes, scale, w) for w in steps.itertuples()]
         line = off_bones(along(np.vstack([start, *marks]), 2.0), bones, r + OFF_BONE_MM)
         out.append(Course(row.tendon, line, r, True))
     for row in anatomy.fascia().itertuples():
         if row.origin_bone not in seg or row.insertion_bone not in seg:
             continue
-        lane = _extreme(seg[row.origin_bone], axes, row.origin_extreme) \
-            + float(row.origin_offset_medial_mm) * scale * axes.medial
-        end = _extreme(seg[row.insertion_bone], axes, "posterior+plantar")
+        lane = anatomy.fascia_lane(seg[row.origin_bone], axes, scale, row)
+        end = anatomy.extreme(seg[row.insertion_bone], axes, "posterior+plantar")
         out.append(Course(row.band, np.vstack([end, lane]), 0.5 * float(row.width_mm) * scale, False))
     return out
 
