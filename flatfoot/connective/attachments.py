@@ -18,6 +18,7 @@ from scipy.spatial import cKDTree
 from flatfoot.geometry import proximity
 from flatfoot.geometry.intersect import box_meets
 from flatfoot.interfaces import libigl
+from flatfoot.patient import anatomy
 
 
 class AttachmentError(ValueError):
@@ -149,14 +150,6 @@ def ring_free(mesh: trimesh.Trimesh, vertices: np.ndarray, used: np.ndarray, min
     return ~taken[vertices] & (clean.sum(axis=1) >= min_faces)
 
 
-def facing_vertices(mesh: trimesh.Trimesh, n: np.ndarray, min_cos: float) -> np.ndarray:
-    """Vertices all of whose faces face ``n`` (face normal · n ≥ ``min_cos``)."""
-    ok_face = mesh.face_normals @ n >= min_cos
-    vf = mesh.vertex_faces
-    good = np.where(vf >= 0, ok_face[np.maximum(vf, 0)], True).all(axis=1)
-    return np.flatnonzero(good)
-
-
 def patch_at(mesh: trimesh.Trimesh, bone: str, vertex: int, candidates: np.ndarray, width_mm: float,
              used: np.ndarray, away: np.ndarray | None = None) -> Patch:
     """The disk of faces around ``vertex``, grown over the candidate vertices within ``width_mm / 2`` of it
@@ -181,10 +174,11 @@ def patch_at(mesh: trimesh.Trimesh, bone: str, vertex: int, candidates: np.ndarr
 
 
 def free_candidates(mesh: trimesh.Trimesh, name: str, n: np.ndarray, obstacles: Obstacles, skin: Obstacles,
-                    clear_mm: float, skin_mm: float, used: np.ndarray, min_cos: float = 0.3) -> np.ndarray:
+                    clear_mm: float, skin_mm: float, used: np.ndarray,
+                    min_cos: float = anatomy.MIN_FACING_COS) -> np.ndarray:
     """Vertices of ``mesh`` whose faces face ``n``, touch no used patch, and have ``clear_mm`` of free space along n
     (no bone or structure) and ``skin_mm`` to the skin."""
-    cand = facing_vertices(mesh, n, min_cos)
+    cand = anatomy.facing_vertices(mesh, n, min_cos)
     cand = cand[ring_free(mesh, cand, used)]  # it can centre a patch sharing no node with another one
     if not len(cand):
         return cand
@@ -229,8 +223,3 @@ def ranked_pairs(xa: np.ndarray, xb: np.ndarray, toward: np.ndarray | None, slac
         close = d[valid] <= d[valid].min() + slack_mm
         order = valid[np.lexsort((d[valid], -np.where(close, score[valid], -np.inf), ~close))]
     return [(int(i), int(j[i])) for i in order[:k]]
-
-
-def extreme_vertex(x: np.ndarray, candidates: np.ndarray, direction: np.ndarray) -> int:
-    """The candidate vertex farthest along ``direction``."""
-    return int(candidates[np.argmax(x[candidates] @ direction)])

@@ -263,8 +263,7 @@ def _fascia(row, placer: _Placer, shape: str = "strap") -> Structure:
     xa, xb = placer.bones[a].vertices, placer.bones[b].vertices
     # origin: the tuberosity's extreme point moved across the foot to this band's lane, nearest first;
     # insertion: the proximal (posterior) end of the insertion bone's plantar side, farthest first
-    tip = xa[attachments.extreme_vertex(xa, ca, anatomy.direction(axes, row.origin_extreme))]
-    lane = tip + float(row.origin_offset_medial_mm) * scale * axes.medial
+    lane = anatomy.fascia_lane(xa[ca], axes, scale, row)
     oa = ca[np.argsort(np.linalg.norm(xa[ca] - lane, axis=1), kind="stable")][:6]
     ob = cb[np.argsort(-(xb[cb] @ -axes.long), kind="stable")][:6]
     fixed_a, fixed_b = placer.override(name, "a", a, ca), placer.override(name, "b", b, cb)

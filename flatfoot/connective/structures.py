@@ -10,6 +10,7 @@ import trimesh
 
 from flatfoot.connective import routing
 from flatfoot.connective.attachments import Patch
+from flatfoot.patient import anatomy
 from flatfoot.patient.frame import FootAxes
 
 
@@ -37,7 +38,7 @@ class ConnectiveParams:
     repair_passes: int = 4  #: raises of a strap's bridge vertices whose faces still cross something
     repair_step_mm: float = 0.5  #: each such raise
     repair_max_faces: int = 40  #: no raise where more faces than this cross (seen: none of those became clean)
-    min_facing_cos: float = 0.3  #: patch faces face the side direction at least this much (normal · n)
+    min_facing_cos: float = anatomy.MIN_FACING_COS  #: patch faces face the side direction this much (normal · n)
     min_patch_separation_mm: float = 8.0  #: a strap's two attachment vertices lie this far apart across n
     band_attempts: int = 8  #: where no strap is clean: round-band placements tried per band radius
     rip_up_neighbours: int = 4  #: last, a missing ligament or fascia band lifts up to this many ligaments near it

@@ -26,6 +26,9 @@ REFERENCE_FOOT_LENGTH_MM = 222.4
 
 SIDES = ("anterior", "posterior", "medial", "lateral", "dorsal", "proximal", "plantar", "distal")
 
+#: a bone's side toward a direction n: its faces whose normal · n is at least this (chapter 2's attachment rule)
+MIN_FACING_COS = 0.3
+
 
 def foot_scale(bones: dict[str, trimesh.Trimesh], axes: FootAxes) -> float:
     """Patient foot length / the reference foot length of the anatomy tables."""
@@ -59,6 +62,15 @@ def extreme(x: np.ndarray, axes: FootAxes, spec: str) -> np.ndarray:
     return x[np.argmax(x @ direction(axes, spec))]
 
 
+def facing_vertices(mesh: trimesh.Trimesh, n: np.ndarray, min_cos: float = MIN_FACING_COS) -> np.ndarray:
+    """Indices of the vertices of ``mesh`` all of whose faces face ``n`` (face normal · n ≥ ``min_cos``): the bone's
+    side toward ``n``, where a structure attaches."""
+    ok_face = mesh.face_normals @ n >= min_cos
+    vf = mesh.vertex_faces
+    good = np.where(vf >= 0, ok_face[np.maximum(vf, 0)], True).all(axis=1)
+    return np.flatnonzero(good)
+
+
 def waypoint_mark(x: np.ndarray, axes: FootAxes, scale: float, waypoint) -> np.ndarray:
     """A row of ``tendon_waypoints.csv`` on its bone's vertices ``x`` (n, 3): the vertex farthest along its
     ``extreme``, moved ``offset_mm`` (× the foot's ``scale``) along its ``offset_direction`` (mm)."""
@@ -68,7 +80,9 @@ def waypoint_mark(x: np.ndarray, axes: FootAxes, scale: float, waypoint) -> np.n
 
 def fascia_lane(x: np.ndarray, axes: FootAxes, scale: float, band) -> np.ndarray:
     """A row of ``fascia.csv`` on its origin bone's vertices ``x`` (n, 3): the vertex farthest along its
-    ``origin_extreme``, moved ``origin_offset_medial_mm`` (× the foot's ``scale``) across the foot (mm)."""
+    ``origin_extreme``, moved ``origin_offset_medial_mm`` (× the foot's ``scale``) across the foot (mm). Chapter 2
+    passes the free vertices of the bone's plantar side; a band's insertion is then the most ``posterior`` of the
+    insertion bone's."""
     return extreme(x, axes, band.origin_extreme) + float(band.origin_offset_medial_mm) * scale * axes.medial
 
 

@@ -17,6 +17,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import pandas as pd
 import trimesh
 
 from flatfoot.geometry import proximity
@@ -24,8 +25,8 @@ from flatfoot.patient import anatomy
 from flatfoot.patient import bones as canon
 from flatfoot.patient.frame import FootAxes, plantar_frame
 
-#: soft tissue kept between a tendon's course and the bones it passes (mm; modelling choice, of the order of
-#: chapter 2's clearance between a structure and the bones)
+#: soft tissue kept between a structure and what it passes (mm; modelling choice, of the order of chapter 2's
+#: clearance between a structure and the bones or another structure)
 OFF_BONE_MM = 1.0
 
 
@@ -40,35 +41,50 @@ class Course:
 
 def courses(bones: dict[str, trimesh.Trimesh]) -> list[Course]:
     """Every tendon's and fascia band's course on these bones, by the landmark rules of chapter 2's placement
-    (:mod:`flatfoot.connective.placement`): a tendon from a radius off its insertion bone's extreme vertex through
-    its waypoints' marks; a fascia band from its lane on the tuberosity to its insertion bone's posterior-plantar
-    vertex. ``bones`` may be the patient's bones or chapter 1's segments (a toe: its phalanges,
+    (:mod:`flatfoot.connective.placement`): a tendon from its radius + ``OFF_BONE_MM`` over the extreme vertex of
+    its insertion bone's side through its waypoints' marks, held over a ligament layer off the bones between; a
+    fascia band from its lane on the tuberosity's plantar side to the most posterior vertex of its insertion bone's
+    plantar side. ``bones`` may be the patient's bones or chapter 1's segments (a toe: its phalanges,
     ``data/segments.csv``). Structures naming a segment the patient lacks are left out (chapter 2 says so). Table
     lengths are scaled with the foot (:func:`flatfoot.patient.anatomy.foot_scale`)."""
     axes = plantar_frame(bones)
     scale = anatomy.foot_scale(bones, axes)
     table = canon.segment_table()
-    parts: dict[str, list[np.ndarray]] = {}
+    parts: dict[str, list[trimesh.Trimesh]] = {}
     for name, mesh in bones.items():
-        parts.setdefault(table.get(name, (name,))[0], []).append(mesh.vertices)
-    seg = {name: np.vstack(v) for name, v in parts.items()}
+        parts.setdefault(table.get(name, (name,))[0], []).append(mesh)
+    seg = {name: np.vstack([m.vertices for m in meshes]) for name, meshes in parts.items()}
+
+    def side(segment: str, spec: str) -> np.ndarray:
+        """The segment's vertices on its side toward ``spec`` (all of them if none face it)."""
+        n = anatomy.direction(axes, spec)
+        x = [m.vertices[anatomy.facing_vertices(m, n)] for m in parts[segment]]
+        x = np.vstack(x)
+        return x if len(x) else seg[segment]
+
     ways = anatomy.tendon_waypoints()
+    # between its ends a tendon runs over the ligaments on the bones: a layer of the table's usual ligament
+    # thickness with OFF_BONE_MM below and above it
+    thick = pd.to_numeric(anatomy.ligaments().thickness_mm, errors="coerce")  # interosseous plugs: none
+    layer = float(thick.median()) * scale + 2 * OFF_BONE_MM
     out = []
     for row in anatomy.tendons().itertuples():
         steps = ways[ways.tendon == row.tendon]
         if row.insertion_bone not in seg or not set(steps.bone) <= set(seg):
             continue
         r = float(row.radius_mm) * scale
-        start = anatomy.extreme(seg[row.insertion_bone], axes, row.insertion_extreme) \
-            + r * anatomy.direction(axes, row.insertion_side)
+        # the centre over the insertion side's extreme vertex, r + OFF_BONE_MM off it like the rest of the course
+        start = anatomy.extreme(side(row.insertion_bone, row.insertion_side), axes, row.insertion_extreme) \
+            + (r + OFF_BONE_MM) * anatomy.direction(axes, row.insertion_side)
         marks = [anatomy.waypoint_mark(seg[w.bone], axes, scale, w) for w in steps.itertuples()]
-        line = off_bones(along(np.vstack([start, *marks]), 2.0), bones, r + OFF_BONE_MM)
+        line = off_bones(along(np.vstack([start, *marks]), 2.0), bones, r + layer)
         out.append(Course(row.tendon, line, r, True))
     for row in anatomy.fascia().itertuples():
         if row.origin_bone not in seg or row.insertion_bone not in seg:
             continue
-        lane = anatomy.fascia_lane(seg[row.origin_bone], axes, scale, row)
-        end = anatomy.extreme(seg[row.insertion_bone], axes, "posterior+plantar")
+        # chapter 2's rule on the bones' plantar sides: the origin's lane, the insertion's most posterior vertex
+        lane = anatomy.fascia_lane(side(row.origin_bone, "plantar"), axes, scale, row)
+        end = anatomy.extreme(side(row.insertion_bone, "plantar"), axes, "posterior")
         out.append(Course(row.band, np.vstack([end, lane]), 0.5 * float(row.width_mm) * scale, False))
     return out
 

@@ -40,12 +40,16 @@ def tissue_table(path: Path | None = None) -> dict[str, float]:
 
 def generate_envelope(bones: dict[str, trimesh.Trimesh], axes: FootAxes, top_mm: float,
                       spacing_mm: float = 2.0, thickness: dict[str, float] | None = None,
-                      pad_width_mm: float = 15.0, courses: list[Course] = ()) -> trimesh.Trimesh:
+                      pad_width_mm: float = 15.0, courses: list[Course] = (),
+                      margin_mm: float = 0.0) -> trimesh.Trimesh:
     """A closed, smooth soft-tissue surface around ``bones``, up to ``top_mm`` above the lowest bone point.
 
     ``pad_width_mm`` is the radius over which a fat pad fades out in the plantar plane. ``courses``: structures
     the envelope encloses with the general layer around their half-size (a tendon's continued up past the top and
-    joined to the shank, :func:`flatfoot.surfaces.corridors.points`).
+    joined to the shank, :func:`flatfoot.surfaces.corridors.points`). ``margin_mm``: what the surface may lose
+    after it is made (chapter 1's simplification, at most its Hausdorff bound), added to every thickness and to the
+    tubes' radius, so the simplified skin keeps the table's layers; the smoothing's pull on a tube (:func:`_around`)
+    is added too.
     """
     t = dict(thickness or tissue_table())
     R = t.pop("closing_radius")
@@ -71,7 +75,11 @@ def generate_envelope(bones: dict[str, trimesh.Trimesh], axes: FootAxes, top_mm:
     # closing: dilate by R (A = {d0 ≤ R}), then erode by R using the distance to A's boundary
     dilated = levelset.closed_level_set((R - np.where(inside, -d0, d0)).reshape(shape), origin, spacing_mm)
     in_A = inside | (d0 <= R)
-    dA, _ = levelset.nearest(levelset.surface_samples(dilated, spacing_mm / 2), P, R + t_max + 2 * spacing_mm)
+    # the envelope's level set lies within max(R, t_max + margin - R) of A's boundary; beyond that plus the
+    # smoothing's reach (4σ, σ = one cell) only the sign of the field counts, which a capped distance keeps (the
+    # distances to 20 mm took 12 s on the default foot's grid, to R + t_max = 34 mm 30 s)
+    cap_A = max(R, t_max + margin_mm - R) + 4 * spacing_mm
+    dA, _ = levelset.nearest(levelset.surface_samples(dilated, spacing_mm / 2), P, cap_A)
     sd_closed = np.where(in_A, R - dA, R + dA)  # signed distance to the closed bones (negative inside)
     # tissue thickness: uniform layer, thicker around the shank, pads below the calcaneus and the MT heads
     names = list(keep)
@@ -90,8 +98,9 @@ def generate_envelope(bones: dict[str, trimesh.Trimesh], axes: FootAxes, top_mm:
     general = np.where(shank, t["shank"], t["general"])
     thick = general + down * (np.maximum(t["heel_pad"] - general, 0) * heel
                               + np.maximum(t["metatarsal_pad"] - general, 0) * met * (1 - heel))
-    around = _around(courses, bones, P, axes, floor + top_mm + spacing_mm, t["general"], spacing_mm / 4)
-    field = smooth_max(thick - sd_closed, around, t["general"])
+    around = _around(courses, bones, P, axes, floor + top_mm + spacing_mm, t["general"], spacing_mm / 4,
+                     margin_mm, spacing_mm)
+    field = smooth_max(thick + margin_mm - sd_closed, around, t["general"])
     # smoothed over a grid cell: what creases remain between near-parallel tubes (the sole's) are rounded too
     field = ndimage.gaussian_filter(field.reshape(shape), 1.0).ravel()
     field = np.minimum(field, top_mm - (axes.heights(P) - floor))  # flat top at top_mm
@@ -103,10 +112,12 @@ def generate_envelope(bones: dict[str, trimesh.Trimesh], axes: FootAxes, top_mm:
 
 
 def _around(courses: list[Course], bones: dict[str, trimesh.Trimesh], P: np.ndarray, axes: FootAxes, top: float,
-            layer_mm: float, step_mm: float) -> np.ndarray:
+            layer_mm: float, step_mm: float, margin_mm: float = 0.0, sigma_mm: float = 0.0) -> np.ndarray:
     """The level-set field (n,) of the union of the tubes of radius half-size + ``layer_mm`` around the points of
     ``courses`` (:func:`flatfoot.surfaces.corridors.points`) and of the thinnest tendon's around the leg's section
-    between the tendons (:func:`flatfoot.surfaces.corridors.rims`); positive inside, −inf far from all."""
+    between the tendons (:func:`flatfoot.surfaces.corridors.rims`); positive inside, −inf far from all. Each radius
+    R is widened by ``margin_mm`` and by σ²/2R, how far a Gaussian smoothing of width ``sigma_mm`` pulls a
+    cylinder's level set in (its distance field's Laplacian is 1/R)."""
     out = np.full(len(P), -np.inf)
     tendons = [c for c in courses if c.to_shank]
     groups = [(corridors.points(c, bones, axes, top, step_mm), c.radius_mm) for c in courses]
@@ -117,6 +128,7 @@ def _around(courses: list[Course], bones: dict[str, trimesh.Trimesh], P: np.ndar
         if not len(pts):
             continue
         R = radius + layer_mm
+        R += margin_mm + sigma_mm**2 / (2 * R)
         near = np.all((P >= pts.min(axis=0) - R) & (P <= pts.max(axis=0) + R), axis=1)
         d, _ = levelset.nearest(pts, P[near], 2 * R)
         out[near] = smooth_max(out[near], R - d, layer_mm)

@@ -82,7 +82,8 @@ def _envelope(patient: Patient, bones: dict[str, trimesh.Trimesh], params: Surfa
     height = patient.shank_cut_height_mm or shank.default_cut_height_mm(axes, bones, None)
     deepest = max(v for k, v in pads.items() if k != "closing_radius")
     return envelope.generate_envelope(bones, axes, height + deepest + params.trim_margin_mm + 10.0,
-                                      thickness=pads, courses=corridors.courses(bones))
+                                      thickness=pads, courses=corridors.courses(bones),
+                                      margin_mm=params.max_hausdorff_mm)
 
 
 def _cut_and_sole(patient: Patient, axes: frame.FootAxes, bones: dict[str, trimesh.Trimesh],

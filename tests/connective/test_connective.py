@@ -690,7 +690,9 @@ def test_the_default_foot_moved_and_scaled_gets_the_same_structures(default_foot
     assert (s["n_ligaments"], s["n_fascia_bands"], s["n_intersections"]) == (62, 6, 0), s["failed"]
     assert ct2.table.closed.all() and ct2.table.inside_skin.all()
     assert np.isclose(ct2.scale, 0.9 * ct1.scale, rtol=1e-9)
-    assert all(ct2.structures[n].shape == ct1.structures[n].shape for n in ct2.structures)
+    other = {n: (ct1.structures[n].shape, ct2.structures[n].shape) for n in ct2.structures
+             if ct2.structures[n].shape != ct1.structures[n].shape}
+    assert not other, other
     assert all(m.mesh.euler_number == 2 for m in ct2.structures.values())  # closed: the table above
     same = _same_patches(ct1, ct2)
     assert len(same) >= 55

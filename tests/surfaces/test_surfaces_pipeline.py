@@ -58,18 +58,30 @@ def _moved_in_metres(folder: str):
     return _prepare(str(moved))
 
 
-def _bones_only(phantom_folder: str, folder: str):
-    """The phantom without its skin, and its chapter 1 (ci budget)."""
-    p = load_patient(write_copy(load_patient(phantom_folder), Path(folder) / "bones_only", drop_skin=True))
-    return p, surfaces.prepare_surfaces(p, CI, verbose=False)
+def _bones_only(folder: str):
+    """The default foot without its skin (the README's bones-only path), chapters 1 and 2 at the paper profile as
+    the book runs them (the surfaces written and read back): the patient, chapter 1's result, and chapter 2's
+    summary, table, scale and each structure's patch bones."""
+    from flatfoot import connective  # noqa: PLC0415
+
+    settings = config.load_profile("paper").settings()
+    p = load_patient(write_copy(load_patient(DEFAULT_PATIENT), Path(folder) / "bones_only", drop_skin=True))
+    r = surfaces.prepare_surfaces(p, settings.surface, verbose=False)
+    surfaces.save_prepared(r, Path(folder) / "surfaces")
+    bones, skin, point, normal = surfaces.load_prepared(Path(folder) / "surfaces")
+    ct = connective.build(bones, skin, point, normal, p.subject.body_weight_N, settings.connective, strict=False,
+                          verbose=False)
+    ends = {n: sorted(pt.bone for pt in s.patches) for n, s in ct.structures.items()}
+    return p, r, (ct.summary, ct.table, ct.scale, ends)
 
 
 @pytest.fixture(scope="module", autouse=True)
-def beside(default_dataset, phantom_dir, tmp_path_factory) -> dict:
-    """The module's two longest chapter-1 runs (80 and 60 s, most of it one-threaded), started in second processes
-    as the module begins, so they run beside its other tests (the machines have two cores)."""
+def beside(default_dataset, tmp_path_factory) -> dict:
+    """The module's two longest runs (chapter 1 of the moved default foot, 80 s; chapters 1 and 2 of the default
+    foot without its skin, about 4 min), started in second processes as the module begins, so they run beside its
+    other tests (the machines have two cores)."""
     return {"moved_in_metres": in_background(_moved_in_metres, str(tmp_path_factory.mktemp("moved"))),
-            "bones_only": in_background(_bones_only, str(phantom_dir), str(tmp_path_factory.mktemp("bones_only")))}
+            "bones_only": in_background(_bones_only, str(tmp_path_factory.mktemp("bones_only")))}
 
 
 @pytest.fixture(scope="module")
@@ -253,44 +265,62 @@ def test_a_self_intersecting_bone_is_repaired(phantom, tmp_path):
     assert r.summary["n_intersecting_faces"] == 0 and r.table.loc["cuboid", "self_intersections_removed"] > 0
 
 
-def test_a_bones_only_folder_gets_a_generated_envelope(beside):
-    """No skin: a closed soft-tissue envelope with fat pads (data/anatomy/soft_tissue.csv) is generated, and it
-    holds every tendon's and fascia band's course with the general layer around it (issue 38, item 4)."""
-    from flatfoot.patient import frame
+@pytest.mark.slow
+def test_the_default_foot_without_its_skin_gets_an_envelope_with_room_for_every_structure(beside):
+    """Issue 38, item 4: the default foot without its skin gets a closed soft-tissue envelope with the fat pads of
+    data/anatomy/soft_tissue.csv, which holds every tendon's and fascia band's course with the general layer around
+    it; chapter 1's hard checks pass and chapter 2 places all 62 ligaments, 9 tendons and 6 fascia bands, clean.
+    Before the courses were enclosed it placed 58 ligaments, 0 tendons and 0 fascia bands."""
+    from flatfoot.patient import anatomy, frame
     from flatfoot.surfaces import corridors, envelope
 
-    p, r = beside["bones_only"].result()
-    assert p.skin is None
-    assert r.summary["envelope_generated"]
-    # all but Hausdorff: at the ci budget the generated envelope (built fine) is simplified 1.9 mm from its source
-    checks = surfaces.acceptance(r, CI).drop("largest Hausdorff distance of simplification (mm)")
-    assert checks["met"].all(), checks.to_string()
+    p, r, (summary, tab, scale, ends) = beside["bones_only"].result()
+    assert p.skin is None and r.summary["envelope_generated"]
+    # the generated skin is simplified farther from its 2 mm level set than the bound (1.45 mm when written): a soft
+    # check; every hard one holds
+    checks = surfaces.acceptance(r, PAPER)
+    assert checks.loc[list(surfaces.HARD_CHECKS), "met"].all(), checks.to_string()
     pads = envelope.tissue_table()
     axes = frame.foot_axes(r.bones)
+    courses = corridors.courses(p.bones)  # as chapter 1 drew them, on the bones before simplification
+    assert len(courses) == 9 + 6
 
     def tissue_below(point):
         hits, _, _ = r.skin.ray.intersects_location([point], [-axes.up])
         return float(np.min((point - hits) @ axes.up))
+
+    def under_a_course(point, depth_mm):  # a structure's tube passes below (under the hallux: its long flexor)
+        for c in courses:
+            d = point - corridors.along(c.line_mm, 1.0)
+            below = ((d @ axes.up) > 0) & ((d @ axes.up) < depth_mm)
+            if np.any(below & (np.linalg.norm(np.cross(d, axes.up), axis=1) < c.radius_mm + pads["general"])):
+                return True
+        return False
 
     calc = r.bones["calcaneus"].vertices
     assert tissue_below(calc[np.argmin(axes.heights(calc))]) == pytest.approx(pads["heel_pad"], abs=2.0)
     for k, head in enumerate(frame.metatarsal_heads(axes, r.bones), start=1):
         v = r.bones[f"metatarsal_{k}"].vertices
         near = v[np.linalg.norm(v - head, axis=1) < 15.0]
-        assert tissue_below(near[np.argmin(axes.heights(near))]) == pytest.approx(pads["metatarsal_pad"], abs=2.0)
-    courses = corridors.courses(r.bones)
-    assert len(courses) == 9 + 6
-    # every millimetre of each course: the structure inside the skin; and, away from its round ends (where the
-    # field's smoothing and the simplification cut most), the structure's half-size and the general layer R inside,
-    # less the skin's simplification (its Hausdorff distance, chapter 1's table), the level set's 2 mm grid cell and
-    # the smoothing's pull on a tube of radius R, σ²/2R (σ = one cell)
+        low = near[np.argmin(axes.heights(near))]
+        t = tissue_below(low)
+        assert t >= pads["metatarsal_pad"] - 2.0, (k, t)
+        assert t <= pads["metatarsal_pad"] + 2.0 or under_a_course(low, pads["metatarsal_pad"]), (k, t)
+    # every millimetre of each course inside the skin by the structure's half-size; away from its round ends, by
+    # the half-size and the general layer R, less what the skin's simplification took beyond its bound (the
+    # envelope is made that much larger) and one 2 mm cell of its level set
+    excess = max(float(r.table.loc["skin", "hausdorff_mm"]) - PAPER.max_hausdorff_mm, 0.0)
     for c in courses:
         R = c.radius_mm + pads["general"]
         pts = corridors.along(c.line_mm, 1.0)
         depth = trimesh.proximity.signed_distance(r.skin, pts)  # > 0 inside
         s = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))]
         inner = (s > R) & (s < s[-1] - R)
-        slack = float(r.table.loc["skin", "hausdorff_mm"]) + 2.0 + 2.0**2 / (2 * R)
         assert depth.min() >= c.radius_mm, (c.name, depth.min())
-        assert np.all(depth[inner] >= R - slack), (c.name, depth[inner].min(), slack)  # none: the Achilles' one point
-
+        assert np.all(depth[inner] >= R - excess - 2.0), (c.name, depth[inner].min(), R - excess - 2.0)
+    # chapter 2 on it: every structure, clean, each ligament on exactly its two bones within its length bounds
+    assert (summary["n_ligaments"], summary["n_tendons"], summary["n_fascia_bands"]) == (62, 9, 6), summary["failed"]
+    assert summary["n_intersections"] == 0 and tab.closed.all() and tab.inside_skin.all()
+    for row in anatomy.ligaments(set(r.bones)).itertuples():
+        assert ends[row.ligament] == sorted((row.bone_a, row.bone_b)), row.ligament
+        assert float(row.length_min_mm) * scale <= tab.length_mm[row.ligament] <= float(row.length_max_mm) * scale
