@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 import trimesh
 
-from flatfoot import config, surfaces
-from flatfoot.io import datasets, paths, surface_io
+from flatfoot import config
+from flatfoot.io import datasets, paths
 from flatfoot.patient import load_patient
 from flatfoot.patient.phantom import write_phantom
 
@@ -108,57 +108,3 @@ def grid_box(lo, hi, h: float) -> trimesh.Trimesh:
     trimesh.repair.fix_normals(m)
     assert m.is_watertight and m.volume > 0
     return m
-
-
-def write_copy(patient, dest: Path, transform: np.ndarray | None = None, unit: str = "mm", per_mm: float = 1.0,
-               side: str = "right", drop_skin: bool = False, edit=None) -> Path:
-    """A patient folder holding ``patient``'s surfaces moved by ``transform`` (mm), mirrored to a left foot
-    if asked, written in ``unit`` (``per_mm`` file units per mm), with ``edit(name, mesh)`` applied last."""
-    dest.mkdir(parents=True, exist_ok=True)
-    T = np.eye(4) if transform is None else transform
-    items = dict(patient.bones) if drop_skin else dict(patient.bones, skin=patient.skin)
-    lines = ["[subject]", f'id = "{dest.name}"', f'side = "{side}"', f"body_mass_kg = {patient.subject.body_mass_kg}",
-             f"height_m = {patient.subject.height_m}", "", "[units]", f'length = "{unit}"', "", "[bones]"]
-    for name, mesh in items.items():
-        m = mesh.copy()
-        m.apply_transform(T)
-        if side == "left":
-            m = trimesh.Trimesh(m.vertices * [-1.0, 1.0, 1.0], m.faces[:, ::-1], process=False)
-        m = trimesh.Trimesh(m.vertices * per_mm, m.faces, process=False)
-        if edit is not None:
-            m = edit(name, m)
-        surface_io.write_surfaces(dest / "surfaces", {name: m})
-        if name != "skin":
-            lines.append(f'{name} = "surfaces/{name}.ply"')
-    if not drop_skin:
-        lines += ["", "[skin]", 'file = "surfaces/skin.ply"']
-    (dest / "patient.toml").write_text("\n".join(lines) + "\n")
-    return dest
-
-
-def _bones_only(folder: str):
-    """The default foot without its skin (the README's bones-only path), chapters 1 and 2 at the paper profile as
-    the book runs them (the surfaces written and read back): the patient, chapter 1's result, and chapter 2's
-    summary, table, scale and each structure's patch bones."""
-    from flatfoot import connective  # noqa: PLC0415
-
-    settings = config.load_profile("paper").settings()
-    p = load_patient(write_copy(load_patient(DEFAULT_PATIENT), Path(folder) / "bones_only", drop_skin=True))
-    r = surfaces.prepare_surfaces(p, settings.surface, verbose=False)
-    surfaces.save_prepared(r, Path(folder) / "surfaces")
-    bones, skin, point, normal = surfaces.load_prepared(Path(folder) / "surfaces")
-    ct = connective.build(bones, skin, point, normal, p.subject.body_weight_N, settings.connective, strict=False,
-                          verbose=False)
-    ends = {n: sorted(pt.bone for pt in s.patches) for n, s in ct.structures.items()}
-    return p, r, (ct.summary, ct.table, ct.scale, ends)
-
-
-@pytest.fixture(scope="session", autouse=True)
-def bones_only_default_foot(request, tmp_path_factory):
-    """:func:`_bones_only` (about 5 min of one core) in a second process from the session's first test on, so that
-    it fills the cores' idle time over the whole suite, when the session holds the test that reads it
-    (tests/surfaces/test_surfaces_pipeline.py); else None."""
-    if not any("default_foot_without_its_skin" in item.name for item in request.session.items):
-        return None
-    request.getfixturevalue("default_dataset")
-    return in_background(_bones_only, str(tmp_path_factory.mktemp("bones_only")))

@@ -9,14 +9,41 @@ from pathlib import Path
 import numpy as np
 import pytest
 import trimesh
-from conftest import DEFAULT_PATIENT, in_background, write_copy
+from conftest import DEFAULT_PATIENT, in_background
 
 from flatfoot import config, surfaces
+from flatfoot.io import surface_io
 from flatfoot.patient import PatientError, UnitWarning, load_patient
 from flatfoot.surfaces import repair
 from flatfoot.surfaces.repair import SurfaceError
 
 CI = surfaces.SurfaceParams(surface_node_budget=3000, skin_node_weight=0.4, nodes_per_attachment=0)
+
+
+def write_copy(patient, dest: Path, transform: np.ndarray | None = None, unit: str = "mm", per_mm: float = 1.0,
+               side: str = "right", drop_skin: bool = False, edit=None) -> Path:
+    """A patient folder holding ``patient``'s surfaces moved by ``transform`` (mm), mirrored to a left foot
+    if asked, written in ``unit`` (``per_mm`` file units per mm), with ``edit(name, mesh)`` applied last."""
+    dest.mkdir(parents=True, exist_ok=True)
+    T = np.eye(4) if transform is None else transform
+    items = dict(patient.bones) if drop_skin else dict(patient.bones, skin=patient.skin)
+    lines = ["[subject]", f'id = "{dest.name}"', f'side = "{side}"', f"body_mass_kg = {patient.subject.body_mass_kg}",
+             f"height_m = {patient.subject.height_m}", "", "[units]", f'length = "{unit}"', "", "[bones]"]
+    for name, mesh in items.items():
+        m = mesh.copy()
+        m.apply_transform(T)
+        if side == "left":
+            m = trimesh.Trimesh(m.vertices * [-1.0, 1.0, 1.0], m.faces[:, ::-1], process=False)
+        m = trimesh.Trimesh(m.vertices * per_mm, m.faces, process=False)
+        if edit is not None:
+            m = edit(name, m)
+        surface_io.write_surfaces(dest / "surfaces", {name: m})
+        if name != "skin":
+            lines.append(f'{name} = "surfaces/{name}.ply"')
+    if not drop_skin:
+        lines += ["", "[skin]", 'file = "surfaces/skin.ply"']
+    (dest / "patient.toml").write_text("\n".join(lines) + "\n")
+    return dest
 
 
 def rigid(angles_deg=(23.0, -41.0, 67.0), shift_mm=(312.0, -187.5, 1044.0)) -> np.ndarray:
@@ -31,13 +58,30 @@ def _moved_in_metres(folder: str):
     return _prepare(str(moved))
 
 
+def _bones_only(folder: str):
+    """The default foot without its skin (the README's bones-only path), chapters 1 and 2 at the paper profile as
+    the book runs them (the surfaces written and read back): the patient, chapter 1's result, and chapter 2's
+    summary, table, scale and each structure's patch bones."""
+    from flatfoot import connective  # noqa: PLC0415
+
+    settings = config.load_profile("paper").settings()
+    p = load_patient(write_copy(load_patient(DEFAULT_PATIENT), Path(folder) / "bones_only", drop_skin=True))
+    r = surfaces.prepare_surfaces(p, settings.surface, verbose=False)
+    surfaces.save_prepared(r, Path(folder) / "surfaces")
+    bones, skin, point, normal = surfaces.load_prepared(Path(folder) / "surfaces")
+    ct = connective.build(bones, skin, point, normal, p.subject.body_weight_N, settings.connective, strict=False,
+                          verbose=False)
+    ends = {n: sorted(pt.bone for pt in s.patches) for n, s in ct.structures.items()}
+    return p, r, (ct.summary, ct.table, ct.scale, ends)
+
+
 @pytest.fixture(scope="module", autouse=True)
-def beside(default_dataset, bones_only_default_foot, tmp_path_factory) -> dict:
-    """The module's longest chapter-1 run (the moved default foot, 80 s), started in a second process as the
-    module begins, so it runs beside its other tests (the machines have two cores); and chapters 1 and 2 of the
-    default foot without its skin, started as the session began (conftest's ``bones_only_default_foot``)."""
+def beside(default_dataset, tmp_path_factory) -> dict:
+    """The module's two longest runs (chapter 1 of the moved default foot, 80 s; chapters 1 and 2 of the default
+    foot without its skin, about 4 min), started in second processes as the module begins, so they run beside its
+    other tests (the machines have two cores)."""
     return {"moved_in_metres": in_background(_moved_in_metres, str(tmp_path_factory.mktemp("moved"))),
-            "bones_only": bones_only_default_foot}
+            "bones_only": in_background(_bones_only, str(tmp_path_factory.mktemp("bones_only")))}
 
 
 @pytest.fixture(scope="module")
