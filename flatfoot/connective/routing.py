@@ -157,8 +157,8 @@ def _samples(meshes, lo, hi, step, shared=None):
     if not vx:
         return None
     fine = np.vstack(pts) if pts else np.zeros((0, 3))
-    return (cKDTree(fine) if len(fine) else None), (np.vstack(nrm) if pts else np.zeros((0, 3))), \
-        cKDTree(np.vstack(vx)), np.vstack(vn)
+    return (levelset.tree(fine) if len(fine) else None), (np.vstack(nrm) if pts else np.zeros((0, 3))), \
+        levelset.tree(np.vstack(vx)), np.vstack(vn)
 
 
 def _near_query(tree, P, cap, dims, mask=None):

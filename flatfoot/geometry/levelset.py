@@ -59,9 +59,19 @@ def lattice_samples(mesh: trimesh.Trimesh, sample_mm: float, lo: np.ndarray | No
     return full[0][keep], full[1][keep]
 
 
+def tree(points: np.ndarray) -> cKDTree:
+    """A KD-tree of ``points`` (n, 3) split at the cells' midpoints, not at the points' medians.
+
+    Lattice samples of a surface are many points on few planes and lines (with duplicates along shared edges); on
+    them SciPy's default median-balanced, compacted tree is pathological: a capped nearest-point query of the default
+    foot's envelope grid (1.4 M points, 604 k samples, 34 mm cap) took 63 s with it and 3.5 s with this one, with
+    the same distances and nearest points (indices may differ only between coincident samples)."""
+    return cKDTree(points, balanced_tree=False, compact_nodes=False)
+
+
 def surface_tree(mesh: trimesh.Trimesh, lo: np.ndarray, hi: np.ndarray, sample_mm: float):
-    """KD-tree of points sampled every ``sample_mm`` on the triangles near the box [lo, hi]."""
-    return cKDTree(lattice_samples(mesh, sample_mm, lo, hi)[0])
+    """KD-tree (:func:`tree`) of points sampled every ``sample_mm`` on the triangles near the box [lo, hi]."""
+    return tree(lattice_samples(mesh, sample_mm, lo, hi)[0])
 
 
 def grid_points(origin: np.ndarray, spacing: float, dims) -> np.ndarray:
@@ -84,8 +94,7 @@ def distance(tree, points: np.ndarray, cap_mm: float) -> np.ndarray:
 
 def nearest(samples: np.ndarray, P: np.ndarray, cap: float) -> tuple[np.ndarray, np.ndarray]:
     """Distance from each point to the nearest of ``samples`` (at most ``cap``) and that sample's index (−1 if none)."""
-    tree = cKDTree(samples)
-    d, i = tree.query(P, distance_upper_bound=cap, workers=-1)
+    d, i = tree(samples).query(P, distance_upper_bound=cap, workers=-1)
     found = np.isfinite(d)
     return np.where(found, d, cap), np.where(found, i, -1)
 
