@@ -208,6 +208,27 @@ def test_grid_inside_matches_a_sphere_exactly():
     assert np.array_equal(inside[clear], (r < 5.0)[clear])
 
 
+def test_the_sample_tree_finds_the_exact_nearest_sample_of_a_box_lattice():
+    """levelset.tree (midpoint splits, for the pathological lattice samples): capped nearest-sample distances and
+    points on a grid around a box's surface lattice (duplicates along its edges) equal a brute-force search's."""
+    from flatfoot.geometry import levelset
+
+    box = trimesh.creation.box([20.0, 12.0, 8.0])
+    samples, _ = levelset.lattice_samples(box, 1.0)
+    assert len(samples) > len(np.unique(samples.round(12), axis=0))  # coincident samples on the shared edges
+    P = levelset.grid_points(np.array([-14.0, -10.0, -8.0]), 1.1, (27, 19, 15)).reshape(-1, 3)
+    cap = 3.0
+    d, i = levelset.nearest(samples, P, cap)
+    brute = np.concatenate([np.linalg.norm(P[k:k + 2000, None] - samples[None], axis=2).min(axis=1)
+                            for k in range(0, len(P), 2000)])
+    within = brute < cap
+    assert 0.05 < within.mean() < 0.95
+    np.testing.assert_array_equal(i >= 0, within)
+    np.testing.assert_allclose(d[within], brute[within], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(P[within] - samples[i[within]], axis=1), brute[within], atol=1e-12)
+    assert np.all(d[~within] == cap)
+
+
 def test_carving_opens_an_exact_gap_without_touching_the_rest():
     a = trimesh.creation.icosphere(subdivisions=4, radius=5.0)
     b = a.copy()
