@@ -206,6 +206,10 @@ def _extra(patient_id: str) -> list[str]:
             "NOTEBOOKS=" + " ".join(f"notebooks/{nb}.ipynb" for nb in _chapters(patient_id))]
 
 
+#: One notebook at a time in each smoke run: the two chains run side by side on the machine's two cores, and chapters
+#: 6 and 7 start two Dask workers each; with make's default two jobs per chain up to eight busy processes shared the
+#: two cores (the default foot's chapter 2 took 199 s so, about 80 s alone).
+SMOKE_JOBS = "JOBS=1"
 #: smoke runs started in the background: patient id → (the make process, its folder)
 _BACKGROUND: dict[str, tuple[subprocess.Popen, Path]] = {}
 
@@ -215,8 +219,8 @@ def _started(patient: str, patient_id: str, tmp_path_factory) -> str:
     default foot's beside its own, since both chains are mostly one-threaded and the machine has two cores."""
     if patient_id not in _BACKGROUND:
         folder = tmp_path_factory.mktemp(f"smoke_{patient_id}")
-        cmd, env = make_command("execute", "PROFILE=ci", f"PATIENT={patient}", f"RECORD_READS={folder / 'reads'}",
-                                *_extra(patient_id))
+        cmd, env = make_command("execute", "PROFILE=ci", SMOKE_JOBS, f"PATIENT={patient}",
+                                f"RECORD_READS={folder / 'reads'}", *_extra(patient_id))
         with open(folder / "stdout", "w") as out, open(folder / "stderr", "w") as err:
             proc = subprocess.Popen(cmd, cwd=paths.ROOT, stdout=out, stderr=err, text=True, env=env)
         _BACKGROUND[patient_id] = (proc, folder)
@@ -272,7 +276,8 @@ def test_notebooks_run_on_ci_profile(patient, patient_id, tmp_path, tmp_path_fac
     chapters, extra = _chapters(patient_id), _extra(patient_id)
     if patient_id == "phantom":  # the default foot's chain runs beside the phantom's (below)
         _started("data/patients/bodyparts3d_right_foot", "bodyparts3d_right_foot", tmp_path_factory)
-        run = make("execute", "PROFILE=ci", f"PATIENT={patient}", f"RECORD_READS={tmp_path / 'reads'}", *extra)
+        run = make("execute", "PROFILE=ci", SMOKE_JOBS, f"PATIENT={patient}", f"RECORD_READS={tmp_path / 'reads'}",
+                   *extra)
     else:
         run = _finished(_started(patient, patient_id, tmp_path_factory))
     reads = tmp_path / "reads" if patient_id == "phantom" else _BACKGROUND[patient_id][1] / "reads"
