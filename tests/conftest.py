@@ -108,3 +108,14 @@ def grid_box(lo, hi, h: float) -> trimesh.Trimesh:
     trimesh.repair.fix_normals(m)
     assert m.is_watertight and m.volume > 0
     return m
+
+
+def pytest_terminal_summary(terminalreporter):
+    """The machine's speed under the suite's time, measured after the last test: the 2-core machines the suite runs on
+    differ by up to 3x (a pure-Python loop of 0.073-0.185 s, numpy's dgemm 27-91 GFLOP/s), so suite times are
+    compared through these rows (CHANGELOG, book/benchmarks.md)."""
+    from flatfoot import bench  # noqa: PLC0415
+
+    terminalreporter.write_sep("-", "machine (flatfoot.bench.machine_rows)")
+    for name, value, note in bench.machine_rows():
+        terminalreporter.write_line(f"{name.removeprefix('machine: ')}: {value}" + (f" ({note})" if note else ""))
