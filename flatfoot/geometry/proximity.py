@@ -21,12 +21,24 @@ def _vertices_faces(mesh: trimesh.Trimesh | pv.PolyData) -> tuple[np.ndarray, np
     return np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces, dtype=np.int64)
 
 
+def distance_tree(mesh: trimesh.Trimesh | pv.PolyData) -> libigl.DistanceTree:
+    """The surface's :class:`~flatfoot.interfaces.libigl.DistanceTree`, kept in trimesh's cache of the mesh (valid
+    while its vertices and faces are) so that every query of one surface uses one tree; a pyvista surface's is built
+    for the call."""
+    if isinstance(mesh, pv.PolyData):
+        return libigl.DistanceTree(*_vertices_faces(mesh))
+    got = mesh._cache["flatfoot_distance_tree"]
+    if got is None or not got.ready:
+        got = libigl.DistanceTree(*_vertices_faces(mesh))
+        mesh._cache["flatfoot_distance_tree"] = got
+    return got
+
+
 def _distance(points: np.ndarray, mesh: trimesh.Trimesh | pv.PolyData, sign) -> np.ndarray:
     points = np.ascontiguousarray(points, dtype=np.float64)
     if len(points) == 0:
         return np.empty(0)
-    V, F = _vertices_faces(mesh)
-    return libigl.signed_distance(points, V, F, sign)
+    return distance_tree(mesh).query(points, sign)[0]
 
 
 def unsigned_distance(points: np.ndarray, surface: trimesh.Trimesh | pv.PolyData) -> np.ndarray:
@@ -51,8 +63,7 @@ def signed_gap_and_closest(points: np.ndarray, mesh: trimesh.Trimesh) -> tuple[n
     points = np.ascontiguousarray(points, dtype=np.float64)
     if len(points) == 0:
         return np.empty(0), np.empty((0, 3))
-    V, F = _vertices_faces(mesh)
-    return libigl.signed_distance_and_closest(points, V, F, libigl.PSEUDONORMAL)
+    return distance_tree(mesh).query(points, libigl.PSEUDONORMAL)
 
 
 def near_box(points: np.ndarray, bounds: np.ndarray, margin: float) -> np.ndarray:

@@ -15,16 +15,68 @@ PSEUDONORMAL = igl.SIGNED_DISTANCE_TYPE_PSEUDONORMAL
 
 def signed_distance(points: np.ndarray, V: np.ndarray, F: np.ndarray, kind) -> np.ndarray:
     """Distance ``(k,)`` from each point ``(k, 3)`` to the triangles (V, F): libigl's exact point–triangle distance,
-    signed by ``kind`` (:data:`PSEUDONORMAL`: by the angle-weighted pseudonormal of the closest feature;
-    :data:`UNSIGNED`: not signed)."""
+    with its tree built for the call (:class:`DistanceTree` keeps one), signed by ``kind`` (:data:`PSEUDONORMAL`:
+    by the angle-weighted pseudonormal of the closest feature; :data:`UNSIGNED`: not signed)."""
     return np.asarray(igl.signed_distance(points, V, F, kind)[0], dtype=float)
 
 
-def signed_distance_and_closest(points: np.ndarray, V: np.ndarray, F: np.ndarray,
-                                kind) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`signed_distance` ``(k,)`` and each point's closest point on the triangles ``(k, 3)``."""
-    S, _, C = igl.signed_distance(points, V, F, kind)[:3]
-    return np.asarray(S, dtype=float), np.asarray(C, dtype=float)
+class DistanceTree:
+    """libigl's AABB tree of one surface's triangles, with the normals of its pseudonormal side test, built once for
+    many queries. :meth:`query` gives what :func:`signed_distance` gives, bit for bit (a test), which builds both
+    on every call: on the default foot's chapter 1, 37 s of its 48 s of such calls asked a surface asked before.
+
+    The side follows libigl's ``pseudonormal_test``: the closest point's barycentric coordinates in its face (libigl's
+    ``barycentric_coordinates``) with those ≤ 1e-12 counted as zero pick the face's normal, the normal of the edge
+    (uniform weights) or of the vertex (angle weights) it lies on; the point is outside where (p − c)·n ≥ 0.
+    Not pickled (a process that receives the surface builds its own: :attr:`ready` is then False)."""
+
+    def __init__(self, V: np.ndarray, F: np.ndarray):
+        self.V, self.F = np.ascontiguousarray(V, dtype=np.float64), np.ascontiguousarray(F, dtype=np.int64)
+        self.tree = igl.AABB()
+        self.tree.init(self.V, self.F)
+        self.normals = None  #: (face, vertex, edge normals, edge map), built when a side is first asked
+
+    @property
+    def ready(self) -> bool:
+        return self.tree is not None
+
+    def __getstate__(self):
+        return {}
+
+    def __setstate__(self, state):
+        self.tree = None
+
+    def query(self, points: np.ndarray, kind) -> tuple[np.ndarray, np.ndarray]:
+        """Distance ``(k,)`` (signed by ``kind``, as :func:`signed_distance`) and closest point ``(k, 3)`` of each
+        point ``(k, 3)``."""
+        sq, face, C = self.tree.squared_distance(self.V, self.F, points)
+        d = np.sqrt(sq)
+        if kind == UNSIGNED:
+            return d, C
+        if kind != PSEUDONORMAL:
+            raise ValueError(f"DistanceTree: no side rule {kind}")
+        if self.normals is None:
+            FN = igl.per_face_normals(self.V, self.F)
+            VN = igl.per_vertex_normals(self.V, self.F, igl.PER_VERTEX_NORMALS_WEIGHTING_TYPE_ANGLE)
+            EN, _, EMAP = igl.per_edge_normals(self.V, self.F, igl.PER_EDGE_NORMALS_WEIGHTING_TYPE_UNIFORM)
+            self.normals = FN, VN, EN, EMAP.ravel()
+        FN, VN, EN, EMAP = self.normals
+        a, b, c = (self.V[self.F[face, k]] for k in range(3))
+        v0, v1, v2 = b - a, c - a, C - a
+        d00, d01, d11 = (v0 * v0).sum(1), (v0 * v1).sum(1), (v1 * v1).sum(1)
+        d20, d21 = (v2 * v0).sum(1), (v2 * v1).sum(1)
+        den = d00 * d11 - d01 * d01
+        l1 = (d11 * d20 - d01 * d21) / den
+        l2 = (d00 * d21 - d01 * d20) / den
+        zero = np.c_[1.0 - l1 - l2, l1, l2] <= 1e-12
+        kind_of = zero.sum(axis=1)  # 0: inside the face, 1: on an edge, 2: at a vertex
+        n = FN[face]
+        on_edge = kind_of == 1  # the edge opposite the zero coordinate's corner
+        n[on_edge] = EN[EMAP[len(self.F) * np.argmax(zero[on_edge], axis=1) + face[on_edge]]]
+        at_vertex = kind_of == 2  # the corner whose coordinate is not zero
+        n[at_vertex] = VN[self.F[face[at_vertex], np.argmax(~zero[at_vertex], axis=1)]]
+        side = np.where(np.einsum("ij,ij->i", points - C, n) >= 0, 1.0, -1.0)
+        return side * d, C
 
 
 class RayTree:

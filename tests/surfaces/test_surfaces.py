@@ -229,6 +229,38 @@ def test_the_sample_tree_finds_the_exact_nearest_sample_of_a_box_lattice():
     assert np.all(d[~within] == cap)
 
 
+def test_a_kept_distance_tree_gives_libigls_signed_distances_bit_for_bit():
+    """libigl.DistanceTree (one AABB tree and pseudonormals per surface, kept) against libigl's signed_distance, which
+    builds both per call: the same distances, sides and closest points, also for points on the surface's faces,
+    edges and vertices (where the side rule picks the face's, the edge's or the vertex's normal); a pickled copy of a
+    surface builds its own tree."""
+    import pickle
+
+    import igl
+
+    from flatfoot.interfaces import libigl
+
+    rng = np.random.default_rng(7)
+    box = trimesh.creation.box([20.0, 12.0, 8.0])
+    ball = trimesh.creation.icosphere(subdivisions=3, radius=6.0)
+    for mesh in (box, ball):
+        V, F = np.asarray(mesh.vertices, float), np.asarray(mesh.faces, np.int64)
+        tri = mesh.triangles
+        w = rng.dirichlet(np.ones(3), 400)
+        P = np.vstack([V, tri[:, :2].mean(axis=1), np.einsum("fk,fkd->fd", w, tri[rng.integers(0, len(F), 400)]),
+                       V[rng.integers(0, len(V), 2000)] + rng.normal(0, 2.0, (2000, 3))])
+        tree = libigl.DistanceTree(V, F)
+        for kind in (libigl.PSEUDONORMAL, libigl.UNSIGNED):
+            S, _, C = igl.signed_distance(P, V, F, kind)[:3]
+            d, c = tree.query(P, kind)
+            np.testing.assert_array_equal(d, S)
+            np.testing.assert_array_equal(c, C)
+        assert (d >= 0).all() and (S := tree.query(P, libigl.PSEUDONORMAL)[0]).min() < 0 < S.max()
+        assert proximity.distance_tree(mesh) is proximity.distance_tree(mesh)  # kept with the mesh
+        copy = pickle.loads(pickle.dumps(mesh))
+        np.testing.assert_array_equal(proximity.signed_gap(P, copy), proximity.signed_gap(P, mesh))
+
+
 def test_carving_opens_an_exact_gap_without_touching_the_rest():
     a = trimesh.creation.icosphere(subdivisions=4, radius=5.0)
     b = a.copy()
