@@ -8,22 +8,16 @@ from __future__ import annotations
 import igl
 import numpy as np
 
-#: Distance kinds of :func:`signed_distance`.
+#: Distance kinds of :meth:`DistanceTree.query`.
 UNSIGNED = igl.SIGNED_DISTANCE_TYPE_UNSIGNED
 PSEUDONORMAL = igl.SIGNED_DISTANCE_TYPE_PSEUDONORMAL
 
 
-def signed_distance(points: np.ndarray, V: np.ndarray, F: np.ndarray, kind) -> np.ndarray:
-    """Distance ``(k,)`` from each point ``(k, 3)`` to the triangles (V, F): libigl's exact point–triangle distance,
-    with its tree built for the call (:class:`DistanceTree` keeps one), signed by ``kind`` (:data:`PSEUDONORMAL`:
-    by the angle-weighted pseudonormal of the closest feature; :data:`UNSIGNED`: not signed)."""
-    return np.asarray(igl.signed_distance(points, V, F, kind)[0], dtype=float)
-
-
 class DistanceTree:
     """libigl's AABB tree of one surface's triangles, with the normals of its pseudonormal side test, built once for
-    many queries. :meth:`query` gives what :func:`signed_distance` gives, bit for bit (a test), which builds both
-    on every call: on the default foot's chapter 1, 37 s of its 48 s of such calls asked a surface asked before.
+    many queries. :meth:`query` gives what libigl's ``signed_distance`` gives, bit for bit (a test), which builds
+    both on every call (1,883 calls on 252 surfaces in the default foot's chapter 1: 38.9 s, 17.5 s with a kept
+    tree).
 
     The side follows libigl's ``pseudonormal_test``: the closest point's barycentric coordinates in its face (libigl's
     ``barycentric_coordinates``) with those ≤ 1e-12 counted as zero pick the face's normal, the normal of the edge
@@ -47,8 +41,9 @@ class DistanceTree:
         self.tree = None
 
     def query(self, points: np.ndarray, kind) -> tuple[np.ndarray, np.ndarray]:
-        """Distance ``(k,)`` (signed by ``kind``, as :func:`signed_distance`) and closest point ``(k, 3)`` of each
-        point ``(k, 3)``."""
+        """libigl's exact point–triangle distance ``(k,)`` of each point ``(k, 3)``, signed by ``kind``
+        (:data:`PSEUDONORMAL`: by the angle-weighted pseudonormal of the closest feature, negative inside;
+        :data:`UNSIGNED`: not signed), and its closest point ``(k, 3)``."""
         sq, face, C = self.tree.squared_distance(self.V, self.F, points)
         d = np.sqrt(sq)
         if kind == UNSIGNED:
