@@ -127,6 +127,10 @@ def _soft_tissue_seed(skin: trimesh.Trimesh, inner: list[trimesh.Trimesh]) -> np
     raise VolumeMeshError("skin: no point found inside the skin and outside every bone and structure")
 
 
+#: The factor on the coplanar tolerance of the last run after internal TetGen errors (:func:`tetrahedralize`)
+TIGHTER_COPLANAR = 0.01
+
+
 def tetrahedralize(plc: PLC, params: MeshParams | None = None, timeout_s: float = 900.0,
                    memory_GiB: float = 8.0, frame: str = "input") -> tuple[VolumeMesh, dict]:
     """Mesh the PLC with TetGen (``pq…/…o/…AYQT…``, ``a`` with per-region volume bounds) in a subprocess. Returns the
@@ -134,30 +138,46 @@ def tetrahedralize(plc: PLC, params: MeshParams | None = None, timeout_s: float 
 
     ``frame``: ``"input"`` runs TetGen on the PLC's own coordinates and, after an internal TetGen error, once more
     centred on its bounding box; ``"centred"`` runs it centred at once. Either way the mesh comes back in the input's
-    coordinates, with the input nodes bit for bit."""
+    coordinates, with the input nodes bit for bit. An internal error left in both is met by one more run with the
+    coplanar tolerance (``T``) a hundredth of the profile's (:data:`TIGHTER_COPLANAR`): the ci profile's short morph
+    (×0.85, issue 39) stopped in ``repair_tet`` in both frames at ``T1e-10`` and at ``T1e-11``, and meshed at
+    ``T1e-12`` and ``T1e-13``. The figures say which run gave the mesh (``tetgen_frame``, ``switches``)."""
     if frame not in ("input", "centred"):
         raise ValueError(f"frame must be 'input' or 'centred', got {frame!r}")
     p = params or MeshParams()
     t0 = time.perf_counter()
     vmax = [p.soft_tissue_max_volume_mm3 if m == SOFT_TISSUE else p.bone_max_volume_mm3 if m == "bone" else 0.0
             for m in plc.materials]
-    switches = (f"pq{p.radius_edge}/{p.min_dihedral_deg}o/{p.max_dihedral_deg}AY" + ("a" if max(vmax) > 0 else "")
-                + f"QT{p.coplanar_tolerance:g}")
+
+    def switches_at(tolerance: float) -> str:
+        return (f"pq{p.radius_edge}/{p.min_dihedral_deg}o/{p.max_dihedral_deg}AY" + ("a" if max(vmax) > 0 else "")
+                + f"QT{tolerance:g}")
+
+    switches = switches_at(p.coplanar_tolerance)
     arrays = {"points": plc.points_mm, "faces": plc.faces, "seeds": plc.seeds_mm,
               "max_volume": np.where(np.array(vmax) > 0, vmax, -1.0), "switches": np.array(switches)}
     shift = 0.5 * (plc.points_mm.min(axis=0) + plc.points_mm.max(axis=0))
-    result, log = tetgen.run_moved(arrays, shift if frame == "centred" else np.zeros(3), timeout_s, memory_GiB)
+    asked = frame, shift if frame == "centred" else np.zeros(3)
+    result, log = tetgen.run_moved(arrays, asked[1], timeout_s, memory_GiB)
     if result is None and tetgen.INTERNAL_ERROR in log and frame == "input":
         # TetGen's refinement can stop on a point it fails to locate (``locate_point_walk``) where the same PLC
         # moved by a few mm meshes: the rounding of its predicates' inputs decides it. Once more, then, in
         # coordinates centred on the PLC's bounding box (the input nodes come back exactly).
         result, log = tetgen.run_moved(arrays, shift, timeout_s, memory_GiB)
         frame = "centred"
+    if result is None and tetgen.INTERNAL_ERROR in log:
+        # the ci profile's short morph stopped in ``repair_tet`` (after boundary recovery, with one boundary Steiner
+        # point left that Y forbids) in both frames, and meshed with a tighter coplanar tolerance
+        switches = switches_at(p.coplanar_tolerance * TIGHTER_COPLANAR)
+        frame = asked[0]
+        result, log = tetgen.run_moved(dict(arrays, switches=np.array(switches)), asked[1], timeout_s, memory_GiB)
     if result is None:
         why = next((line.split("TETGEN-ERROR", 1)[1].strip() for line in log.splitlines() if "TETGEN-ERROR" in line),
                    "the TetGen process ended without a mesh: " + (log.splitlines()[-1] if log else "no output"))
-        raise VolumeMeshError(f"TetGen failed on the merged surfaces ({why}); run flatfoot.mesh.volume.diagnose(plc) "
-                              "to list the surfaces that intersect")
+        tried = (f" in the input's coordinates, centred, and with the coplanar tolerance T{p.coplanar_tolerance:g} × "
+                 f"{TIGHTER_COPLANAR:g}" if tetgen.INTERNAL_ERROR in log else "")
+        raise VolumeMeshError(f"TetGen failed on the merged surfaces ({why}){tried}; run "
+                              "flatfoot.mesh.volume.diagnose(plc) to list the surfaces that intersect")
     nodes, tets = np.asarray(result["nodes"], float), np.asarray(result["tets"], dtype=np.int64)
     n_in = len(plc.points_mm)
     if len(nodes) < n_in or not np.array_equal(nodes[:n_in], plc.points_mm):

@@ -279,6 +279,39 @@ def test_levels_refined_side_by_side_equal_those_refined_one_at_a_time():
         assert np.array_equal(m2.region, m1.region) and np.array_equal(m2.node_sets["fixed"], m1.node_sets["fixed"])
 
 
+def test_an_internal_error_in_both_frames_is_met_with_a_tighter_coplanar_tolerance(tmp_path, monkeypatch):
+    """An internal TetGen error left after the centred run (the ci profile's short morph stopped in ``repair_tet`` in
+    both frames, issue 39) is met by one run more in the asked frame with the coplanar tolerance a hundredth of the
+    profile's; its switches are the ones reported. When that fails too, the error says all three were tried."""
+    skin = _subdivided_box([40, 40, 40], [120, -40, 35], 4.0)
+    bone = _subdivided_box([16, 16, 16], [121, -43, 31], 2.0)
+    plc = volume.build_plc(skin, {"bone": bone}, {})
+    runs, real = [], tetgen.run
+
+    def failing(n_first):
+        def run(script, arrays, *args):
+            runs.append((arrays["points"], str(arrays["switches"])))
+            if len(runs) <= n_first:
+                return None, "TETGEN-ERROR Internal TetGen error within `repair_tet`.", tmp_path
+            return real(script, arrays, *args)
+        return run
+
+    mp = containers.MeshParams(radius_edge=1.5, min_dihedral_deg=10.0, coplanar_tolerance=1e-10)
+    monkeypatch.setattr(tetgen, "run", failing(2))
+    mesh, info = volume.tetrahedralize(plc, mp)
+    assert len(runs) == 3 and [sw.endswith("T1e-10") for _, sw in runs] == [True, True, False]
+    assert runs[2][1].endswith("T1e-12") and info["switches"] == runs[2][1] and info["tetgen_frame"] == "input"
+    assert np.array_equal(runs[2][0], plc.points_mm)  # the asked frame: the input's coordinates
+    assert np.array_equal(mesh.nodes_mm[:len(plc.points_mm)], plc.points_mm)
+    vols = tet_volumes(mesh.nodes_mm, mesh.tets)
+    assert vols.min() > 0 and np.allclose(np.bincount(mesh.region, weights=vols), plc.surface_volume_mm3, rtol=1e-9)
+    runs.clear()
+    monkeypatch.setattr(tetgen, "run", failing(3))
+    with pytest.raises(containers.VolumeMeshError, match="repair_tet.*centred, and with the coplanar tolerance"):
+        volume.tetrahedralize(plc, mp)
+    assert len(runs) == 3
+
+
 def test_a_flat_tet_no_flip_removes_is_met_once_more_in_centred_coordinates(monkeypatch):
     """A flat tet that no 2-2 flip removes is TetGen's rounding, like its internal errors (the default foot's 4 mm³
     convergence level at q 3.2 left one, and meshed without it in centred coordinates): ``refine`` meshes the PLC
