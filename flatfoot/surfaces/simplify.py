@@ -8,6 +8,7 @@ from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 import trimesh
 
+from flatfoot.geometry import intersect
 from flatfoot.interfaces import pymeshlab as vcg
 
 
@@ -113,7 +114,10 @@ def decimate_within(meshes: dict[str, trimesh.Trimesh], budget: dict[str, int], 
 
     ``fix(name, mesh)`` returns the simplified surface made usable (e.g. with self-intersections cut out
     and re-closed) or None when it cannot be; such a surface is redone with ``grow``
-    × more nodes, and so is one farther than ``max_hausdorff_mm`` from its source — the latter only while
+    × more nodes, and so is one whose faces cross another surface's but the donor's (exact test, issue 39: the
+    posed morph's cuboid and lateral cuneiform, apart after the joint-gap carving, crossed in 2 + 2 faces after
+    their simplification at the ci profile, which the vertex-moving gap repair after it does not see), and one
+    farther than ``max_hausdorff_mm`` from its source — the latter only while
     the ``donor`` surface (the smooth skin), which gives up the extra nodes so the total stays on budget,
     itself stays within ``max_hausdorff_mm``. Up to ``max_rounds`` rounds. Closed surfaces keep their
     volume (:func:`restore_volume`). Returns the surfaces, the per-surface budgets and the Hausdorff
@@ -143,7 +147,8 @@ def decimate_within(meshes: dict[str, trimesh.Trimesh], budget: dict[str, int], 
     dist = {n: first[n][2] for n in meshes}
     for _ in range(max_rounds):
         can_grow = [n for n in meshes if n != donor and len(out[n].vertices) < len(meshes[n].vertices)]
-        must = [n for n in can_grow if not usable[n]]
+        crossed = crossing_neighbours({n: m for n, m in out.items() if n != donor})
+        must = [n for n in can_grow if not usable[n] or n in crossed]
         coarse = [n for n in can_grow if n not in must and dist[n] > max_hausdorff_mm]
         donated = None
         for redo in (must + coarse, must):
@@ -169,3 +174,15 @@ def decimate_within(meshes: dict[str, trimesh.Trimesh], budget: dict[str, int], 
         if gift is not None:
             budget[donor], out[donor], dist[donor] = gift
     return out, budget, dist
+
+
+def crossing_neighbours(meshes: dict[str, trimesh.Trimesh]) -> set[str]:
+    """The surfaces with a face that crosses a face of another of ``meshes`` (exact test, pairs whose bounding boxes
+    meet)."""
+    names = list(meshes)
+    out: set[str] = set()
+    for i, a in enumerate(names):
+        for b in names[i + 1:]:
+            if intersect.boxes_overlap(meshes[a], meshes[b]) and intersect.crossing_faces(meshes[a], [meshes[b]]):
+                out |= {a, b}
+    return out

@@ -7,9 +7,10 @@ import pytest
 import trimesh
 
 from flatfoot import surfaces
-from flatfoot.geometry import proximity
+from flatfoot.geometry import intersect, proximity
+from flatfoot.interfaces import manifold
 from flatfoot.patient import bones as canon
-from flatfoot.surfaces import gaps, segments
+from flatfoot.surfaces import gaps, segments, simplify
 from flatfoot.surfaces.repair import SurfaceError, repair_surface
 
 #: The phantom's small surfaces (the class defaults before they became the paper profile's, bar the budget).
@@ -340,6 +341,32 @@ def test_simplifying_in_two_processes_gives_the_one_process_surfaces_exactly():
     assert b1 != budget  # a later round changed some budget, so the test covers the rounds after the first pass
     for n in meshes:
         assert np.array_equal(one[n].vertices, two[n].vertices) and np.array_equal(one[n].faces, two[n].faces), n
+
+
+def _ball_in_a_cup(gap_mm: float) -> dict[str, trimesh.Trimesh]:
+    """A ball of radius 10 mm in the spherical cavity of a 30 mm cube, ``gap_mm`` between them: the cavity is concave,
+    so its simplified chords move toward the ball."""
+    ball = trimesh.creation.icosphere(4, radius=10.0)
+    cavity = trimesh.creation.icosphere(4, radius=10.0 + gap_mm)
+    cup = manifold.from_manifold(manifold.to_manifold(trimesh.creation.box([30, 30, 30]))
+                                 - manifold.to_manifold(cavity))
+    return {"ball": ball, "cup": cup}
+
+
+def test_surfaces_whose_simplified_faces_cross_are_redone_with_more_nodes_until_they_do_not():
+    """Each surface is simplified on its own: a concave cavity's chords cut toward what it holds, and cross it where
+    the gap is below their sagitta (the posed morph's cuboid and lateral cuneiform, issue 39). decimate_within redoes
+    both with more nodes until no face crosses; surfaces that do not cross keep their budgets exactly."""
+    meshes, budget = _ball_in_a_cup(0.3), {"ball": 60, "cup": 68}
+    alone = {n: simplify._simplified(n, meshes[n], budget[n], None)[0] for n in meshes}
+    assert intersect.crossing_faces(alone["cup"], [alone["ball"]]) > 0
+    assert simplify.crossing_neighbours(alone) == {"ball", "cup"}
+    out, grown, _ = simplify.decimate_within(meshes, budget, 100.0)
+    assert intersect.crossing_faces(out["cup"], [out["ball"]]) == 0 and simplify.crossing_neighbours(out) == set()
+    assert grown["ball"] > budget["ball"] and grown["cup"] > budget["cup"]
+    apart = _ball_in_a_cup(2.0)
+    out, kept, _ = simplify.decimate_within(apart, budget, 100.0)
+    assert kept == budget and simplify.crossing_neighbours(out) == set()
 
 
 def test_hausdorff_distance_finds_a_hole_inside_a_face_whatever_ran_before():
