@@ -275,23 +275,64 @@ def _clear_of_end_rings(path: np.ndarray, r: float, both: bool, reach: float = 2
     return path[np.unique(keep)]
 
 
+def _ring_tangents(path: np.ndarray, n: np.ndarray, n_end: np.ndarray | None) -> np.ndarray:
+    """Unit tangents of the rings along ``path`` (central differences). The first ring halves the turn from the
+    patch normal ``n`` to the path (a ring facing the normal would be cut by the tube's first segment where the path
+    turns away at 90°); likewise the last ring of a round band, toward ``-n_end``."""
+    tangents = np.gradient(path, axis=0)
+    tangents /= np.linalg.norm(tangents, axis=1)[:, None]
+    tangents[0] = _unit(_unit(n) + _unit(path[1] - path[0]))
+    if n_end is not None:
+        tangents[-1] = _unit(_unit(-n_end) + _unit(path[-1] - path[-2]))
+    return tangents
+
+
+def rings_apart(path: np.ndarray, r: float, n: np.ndarray, n_end: np.ndarray | None = None,
+                passes: int = 8) -> np.ndarray:
+    """``path`` without the ring centres whose rings of radius ``r`` would overlap a neighbour's on the inside of a
+    bend: two rings at c_i, c_j with unit tangents t_i, t_j, α the angle between these, are apart when each lies
+    ahead of the other's plane, (c_j − c_i)·t_i > r sin α and (c_j − c_i)·t_j > r sin α. Where the route bends
+    tighter than the tube's radius, rings a step apart overlap and the tube crosses itself (issue 39: the flat-arch
+    morph's peroneus brevis, every one of its 12 placements crossing only itself in 4–25 faces); leaving rings out
+    there turns the bend into a mitred corner. The ends are kept; the tangents are those of :func:`tube` on what is
+    left, so a few passes are made until no ring is dropped."""
+    keep = np.arange(len(path))
+    for _ in range(passes):
+        c = path[keep]
+        if len(c) < 3:
+            break
+        t = _ring_tangents(c, n, n_end)
+        d = np.diff(c, axis=0)
+        sin = np.linalg.norm(np.cross(t[:-1], t[1:]), axis=1)
+        clash = (np.einsum("ij,ij->i", d, t[:-1]) <= r * sin) | (np.einsum("ij,ij->i", d, t[1:]) <= r * sin)
+        if not clash.any():
+            break
+        drop = np.zeros(len(c), dtype=bool)
+        for i in np.flatnonzero(clash):  # of each clashing pair, the ring that is not an end (the second if neither)
+            j = i + 1 if i + 1 < len(c) - 1 else i
+            if 0 < j < len(c) - 1 and not drop[j - 1]:
+                drop[j] = True
+        if not drop.any():
+            break
+        keep = keep[~drop]
+    return path[keep]
+
+
 def tube(mesh_b: trimesh.Trimesh, patch: Patch, path: np.ndarray, r: float, n: np.ndarray, k: int,
-         end: tuple[trimesh.Trimesh, Patch, np.ndarray] | None = None):
+         end: tuple[trimesh.Trimesh, Patch, np.ndarray] | None = None, apart: bool = False):
     """A tube of rings of ``k`` points of radius ``r`` along ``path``, leaving the patch along ``n``, closed by a
     flat end cap (a tendon) or, with ``end = (mesh, patch, n_end)``, by that second patch, arrived at along
-    ``-n_end`` (a ligament or fascia band run as a round band). Returns the solid, its centre line, the vertex
-    ranges copied from the bones and the end cap's vertices (None with a second patch)."""
+    ``-n_end`` (a ligament or fascia band run as a round band). ``apart``: rings that would overlap a neighbour's
+    left out (:func:`rings_apart`). Returns the solid, its centre line, the vertex ranges copied from the bones and
+    the end cap's vertices (None with a second patch)."""
     ids, fpatch = _patch_mesh_vertices(mesh_b, patch)
     xp = mesh_b.vertices[ids]
     loop = np.searchsorted(ids, patch.loop)
     path = _clear_of_end_rings(path, r, both=end is not None)
-    tangents = np.gradient(path, axis=0)
-    tangents /= np.linalg.norm(tangents, axis=1)[:, None]
-    # the first ring halves the turn from the patch normal to the path (a ring facing the normal would be cut by
-    # the tube's first segment where the path turns away at 90°); likewise the last ring of a round band
-    tangents[0] = _unit(_unit(n) + _unit(path[1] - path[0]))
-    if end is not None:
-        tangents[-1] = _unit(_unit(-end[2]) + _unit(path[-1] - path[-2]))
+    n_end = end[2] if end is not None else None
+    if apart:
+        path = rings_apart(path, r, n, n_end)
+    tangents = _ring_tangents(path, n, n_end)
     # rotation-minimising frame along the path (parallel transport of the first normal)
     e1 = xp[loop[0]] - path[0]  # from the patch, so the rings do not depend on the scene's orientation
     e1 -= (e1 @ tangents[0]) * tangents[0]

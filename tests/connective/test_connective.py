@@ -11,7 +11,7 @@ import trimesh
 from conftest import DEFAULT_PATIENT, in_background
 
 from flatfoot import config, connective, surfaces
-from flatfoot.connective import attachments, checks, placement, rip_up, routing
+from flatfoot.connective import attachments, checks, placement, rip_up, routing, shapes
 from flatfoot.geometry import intersect, lofts
 from flatfoot.interfaces import pymeshlab as vcg
 from flatfoot.patient import anatomy, frame
@@ -221,6 +221,39 @@ def test_a_dorsal_strap_across_a_joint_is_closed_clean_and_shares_its_end_faces_
     # thickness along n is 2 mm over the patches (top = bottom + 2)
     top = s.mesh.vertices[s.mesh.vertices[:, 2] > 5.0 + 1e-9]
     assert np.isclose(top[:, 2].max(), 5.0 + p.clearance_mm + 2.0, atol=1e-6) or np.isclose(top[:, 2].max(), 7.0)
+
+
+def test_a_tube_round_a_corner_tighter_than_its_radius_leaves_out_the_rings_that_overlap():
+    """A 2 mm tendon whose route turns 90° at a point (rings every 0.5 mm): rings a step apart overlap on the inside
+    of the corner and the tube crosses itself; with ``apart`` the rings within reach of the corner are left out, the
+    corner is mitred, and the tube is closed, clean and still about π r² L in volume (issue 39: the flat-arch morph's
+    peroneus brevis crossed only itself in all 12 placements)."""
+    box = trimesh.creation.box(extents=[20, 12, 10])
+    bone = trimesh.Trimesh(*trimesh.remesh.subdivide_to_size(box.vertices, box.faces, 3.0))
+    bones = {"a": bone}
+    axes = frame.FootAxes(np.zeros(3), np.array([0.0, 0, 1]), np.array([1.0, 0, 0]), np.array([0.0, 1, 0]))
+    placer = placement._Placer(bones, trimesh.creation.box(extents=[80, 50, 80]), axes, attachments.Obstacles(bones),
+                               connective.ConnectiveParams(), 1.0)
+    n = np.array([0, 0, 1.0])
+    cand = placer.candidates("a", n, 2.0)
+    patch = placer.patch("a", int(cand[np.argmin(np.linalg.norm(bone.vertices[cand] - [0, 0, 5], axis=1))]), cand,
+                         4.0)
+    rise = patch.centre(bone) + 2.5 * n + np.outer(np.linspace(0, 15, 31), n)
+    path = np.vstack([rise, rise[-1] + np.outer(np.linspace(0, 15, 31)[1:], [1.0, 0, 0])])
+    r = 2.0
+    crossed = {}
+    for apart in (False, True):
+        mesh, line, _, _ = shapes.tube(bone, patch, path, r, n, 12, apart=apart)
+        crossed[apart] = intersect.crossing_faces(mesh, [])
+        solid = shapes._orient(mesh)
+        assert solid is not None and solid.is_watertight
+        assert np.allclose(line[-1], path[-1])
+    assert crossed[False] > 0 and crossed[True] == 0
+    assert abs(solid.volume / (np.pi * r**2 * 30.0) - 1) < 0.1
+    kept = shapes.rings_apart(path, r, n)
+    assert np.array_equal(kept[0], path[0]) and np.array_equal(kept[-1], path[-1]) and len(kept) < len(path)
+    straight = rise[:20]
+    assert np.array_equal(shapes.rings_apart(straight, r, n), straight)  # nothing to leave out on a straight run
 
 
 def test_a_strap_is_not_tried_between_attachments_farther_apart_than_its_length_bound():
