@@ -116,27 +116,39 @@ def test_intersecting_surfaces_are_refused_and_diagnosed_in_a_subprocess(tmp_pat
     assert not list(tmp_path.iterdir())  # TetGen's temporary files stay out of the working folder
 
 
+def _box_in_a_box_plc():
+    """A bone box inside a skin box, away from the origin (centring moves it)."""
+    skin = _subdivided_box([40, 40, 40], [120, -40, 35], 4.0)
+    bone = _subdivided_box([16, 16, 16], [121, -43, 31], 2.0)
+    return volume.build_plc(skin, {"bone": bone}, {})
+
+
+def _failing_runs(runs: list, n_first: int, error: str, tmp_path):
+    """A stand-in for ``tetgen.run`` that records each run's (points, switches) in ``runs``, answers the first
+    ``n_first`` with ``error`` and runs TetGen for the others."""
+    real = tetgen.run
+
+    def run(script, arrays, *args):
+        runs.append((arrays["points"], str(arrays["switches"])))
+        if len(runs) <= n_first:
+            return None, f"TETGEN-ERROR {error}", tmp_path
+        return real(script, arrays, *args)
+    return run
+
+
 def test_an_internal_tetgen_error_is_met_once_more_in_centred_coordinates(tmp_path, monkeypatch):
     """TetGen's refinement can stop on a point it fails to locate (the ci profile's phantom with an 8 mm LCL did) where
     the same PLC moved meshes: such an error is met by one more run centred on the PLC's bounding box, whose mesh comes
     back in the input's coordinates with the input nodes bit for bit. Another failure is not run again."""
-    skin = _subdivided_box([40, 40, 40], [120, -40, 35], 4.0)
-    bone = _subdivided_box([16, 16, 16], [121, -43, 31], 2.0)
-    plc = volume.build_plc(skin, {"bone": bone}, {})
-    runs, real = [], tetgen.run
+    plc, runs = _box_in_a_box_plc(), []
 
     def failing_first(error):
-        def run(script, arrays, *args):
-            runs.append(arrays["points"])
-            if len(runs) == 1:
-                return None, f"TETGEN-ERROR {error}", tmp_path
-            return real(script, arrays, *args)
-        return run
+        return _failing_runs(runs, 1, error, tmp_path)
 
     monkeypatch.setattr(tetgen, "run", failing_first("Internal TetGen error within `locate_point_walk`."))
     mesh, info = volume.tetrahedralize(plc, containers.MeshParams(radius_edge=1.5, min_dihedral_deg=10.0))
     assert info["tetgen_frame"] == "centred" and len(runs) == 2
-    assert np.allclose(runs[1].min(axis=0) + runs[1].max(axis=0), 0.0)  # the second run saw the PLC centred
+    assert np.allclose(runs[1][0].min(axis=0) + runs[1][0].max(axis=0), 0.0)  # the second run saw the PLC centred
     assert np.array_equal(mesh.nodes_mm[:len(plc.points_mm)], plc.points_mm)
     vols = tet_volumes(mesh.nodes_mm, mesh.tets)
     assert vols.min() > 0 and np.allclose(np.bincount(mesh.region, weights=vols), plc.surface_volume_mm3, rtol=1e-9)
@@ -283,18 +295,10 @@ def test_an_internal_error_in_both_frames_is_met_with_a_tighter_coplanar_toleran
     """An internal TetGen error left after the centred run (the ci profile's short morph stopped in ``repair_tet`` in
     both frames, issue 39) is met by one run more in the asked frame with the coplanar tolerance a hundredth of the
     profile's; its switches are the ones reported. When that fails too, the error says all three were tried."""
-    skin = _subdivided_box([40, 40, 40], [120, -40, 35], 4.0)
-    bone = _subdivided_box([16, 16, 16], [121, -43, 31], 2.0)
-    plc = volume.build_plc(skin, {"bone": bone}, {})
-    runs, real = [], tetgen.run
+    plc, runs = _box_in_a_box_plc(), []
 
     def failing(n_first):
-        def run(script, arrays, *args):
-            runs.append((arrays["points"], str(arrays["switches"])))
-            if len(runs) <= n_first:
-                return None, "TETGEN-ERROR Internal TetGen error within `repair_tet`.", tmp_path
-            return real(script, arrays, *args)
-        return run
+        return _failing_runs(runs, n_first, "Internal TetGen error within `repair_tet`.", tmp_path)
 
     mp = containers.MeshParams(radius_edge=1.5, min_dihedral_deg=10.0, coplanar_tolerance=1e-10)
     monkeypatch.setattr(tetgen, "run", failing(2))
