@@ -406,7 +406,7 @@ def _tendon(row, waypoints: pd.DataFrame, placer: _Placer, cut_point: np.ndarray
     marks = [anatomy.waypoint_mark(placer.bones[w.bone].vertices, axes, scale, w) for w in waypoints.itertuples()]
     mesh_b = placer.bones[bone]
 
-    def attempt(i, margin_factor, dense, apart=False):
+    def attempt(i, margin_factor, dense, apart=False, tail_clear=False):
         def make():
             patch = placer.patch(bone, int(cand[i]), cand, 2 * r / scale)
             start = patch.centre(mesh_b) + lifts[int(np.argmax(room[i]))] * n
@@ -415,7 +415,7 @@ def _tendon(row, waypoints: pd.DataFrame, placer: _Placer, cut_point: np.ndarray
                 rp = dataclasses.replace(rp, max_ring_spacing_mm=rp.ring_spacing_mm)
             try:
                 path = routing.route(start, marks, cut_point, cut_normal, r, placer.obstacles, placer.skin, rp, scale,
-                                     np.vstack([axes.long, axes.medial, axes.up]))
+                                     np.vstack([axes.long, axes.medial, axes.up]), tail_clear)
             except routing.RouteError as exc:
                 raise ValueError(str(exc)) from exc
             mesh, line, ranges, end = tube(mesh_b, patch, path, r, n, p.tendon.ring_vertices, apart=apart)
@@ -427,10 +427,12 @@ def _tendon(row, waypoints: pd.DataFrame, placer: _Placer, cut_point: np.ndarray
                              direction / np.linalg.norm(direction), end)
         return make
 
-    # last, the same routes with the rings that overlap at tight bends left out (mitred corners): tried only where
-    # every tube of rings a step apart crossed something, so a tendon placed before is placed as it was
-    return placer.first_clean(name, [attempt(i, f, dense, apart) for apart in (False, True) for dense in (False, True)
-                                     for f in (1.0, 2.0) for i in order])
+    # then the same routes with the rings that overlap at tight bends left out (mitred corners), and last those
+    # ending where the straight piece to the cut keeps clear of the skin: tried only where every tube before crossed
+    # something, so a tendon placed before is placed as it was
+    rounds = ((False, False), (True, False), (True, True))
+    return placer.first_clean(name, [attempt(i, f, dense, apart, tail) for apart, tail in rounds
+                                     for dense in (False, True) for f in (1.0, 2.0) for i in order])
 
 
 def _joint_site(xa: np.ndarray, xb: np.ndarray, n: np.ndarray, reach: float) -> np.ndarray:

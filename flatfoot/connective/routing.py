@@ -15,11 +15,12 @@ from typing import NamedTuple
 
 import numpy as np
 import scipy.sparse as sp
+import trimesh
 from scipy import ndimage
 from scipy.sparse.csgraph import connected_components, dijkstra
 from scipy.spatial import cKDTree
 
-from flatfoot.geometry import levelset
+from flatfoot.geometry import levelset, proximity
 from flatfoot.geometry.intersect import box_meets
 
 
@@ -420,13 +421,31 @@ def route_between(start: np.ndarray, end: np.ndarray, radius: float, obstacles, 
     return _rings(path, params, scale)
 
 
+def _tails_clear(ends: np.ndarray, cut_point: np.ndarray, cut_normal: np.ndarray, end_depth: float, skin,
+                 clearance: float, samples: int = 4) -> np.ndarray:
+    """Which of the route's possible last grid points ``ends`` (k, 3) have a straight tail up the cut normal to
+    ``end_depth`` below the cut that keeps ``clearance`` from the skin's sides everywhere (the free grid stops
+    ``end_depth`` below the cut, so nothing else measures that piece; the skin's cap on the cut plane, which every
+    tendon ends under, is left out)."""
+    rise = -end_depth - (ends - cut_point) @ cut_normal
+    s = np.linspace(0.0, 1.0, samples + 1)[1:]
+    pts = ends[:, None, :] + (rise[:, None] * s[None, :])[:, :, None] * cut_normal
+    on_cut = (np.abs((skin.vertices - cut_point) @ cut_normal) < 1e-6 * max(end_depth, 1.0))[skin.faces].all(axis=1)
+    sides = trimesh.Trimesh(skin.vertices, skin.faces[~on_cut], process=False)
+    d = proximity.unsigned_distance(pts.reshape(-1, 3), sides).reshape(len(ends), samples)
+    return d.min(axis=1) >= clearance
+
+
 def route(start: np.ndarray, landmarks: list[np.ndarray], cut_point: np.ndarray, cut_normal: np.ndarray,
           radius: float, obstacles, skin, params: RouteParams, scale: float = 1.0,
-          basis: np.ndarray | None = None) -> np.ndarray:
+          basis: np.ndarray | None = None, tail_clear: bool = False) -> np.ndarray:
     """Centre line (points as in :func:`_rings`) from ``start`` via the landmarks to just under the cut.
 
     ``basis`` (rows: three orthonormal directions, e.g. the foot frame's long, medial and up axes) orients the grid,
-    so that the path does not depend on how the scan is oriented; without it the grid follows x, y, z."""
+    so that the path does not depend on how the scan is oriented; without it the grid follows x, y, z.
+    ``tail_clear``: end only at a grid point whose straight tail to the cut keeps the tube's radius and skin margin
+    from the skin (:func:`_tails_clear`), where any has (issue 39: on the long morph the tibialis anterior's last
+    piece crossed the skin in 5 faces 1.2–4.5 mm below the cut in 20 of its 24 placements)."""
     R = np.eye(3) if basis is None else np.asarray(basis, float)
     end_depth = params.end_gap_mm * scale
     top = [start] + list(landmarks)
@@ -440,6 +459,10 @@ def route(start: np.ndarray, landmarks: list[np.ndarray], cut_point: np.ndarray,
         path_nodes.append(int(tree_region.query(mark)[1]))
     heights = (P[ids] - cut_point) @ cut_normal
     targets = np.flatnonzero(heights >= heights.max() - 1.5 * h)
+    if tail_clear:
+        clear = _tails_clear(P[ids][targets], cut_point, cut_normal, end_depth, skin,
+                             radius + params.skin_margin_mm * scale)
+        targets = targets[clear] if clear.any() else targets
     legs = []
     for k in range(len(path_nodes)):
         dst = np.array([path_nodes[k + 1]]) if k + 1 < len(path_nodes) else targets

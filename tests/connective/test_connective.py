@@ -577,6 +577,22 @@ def test_a_route_goes_around_an_obstacle_and_ends_under_the_cut():
     assert np.allclose(np.linalg.norm(np.diff(path, axis=0), axis=1).max(), rp.ring_spacing_mm, atol=1.5)
 
 
+def test_a_route_end_is_clear_only_if_its_straight_tail_to_the_cut_keeps_clear_of_the_skin():
+    """The free grid stops ``end_gap_mm`` below the cut and the route's last piece runs straight up the cut normal:
+    under skin that leans in toward the cut (a frustum, 20 mm half-width at the sole, 12 mm at the cut, closed by its
+    cap on the cut plane, as chapter 1's skin is), an end 2.5 mm from the wall at its own height comes within 1.7 mm
+    of it on its tail, and is not clear for 2 mm; the centre's is (the cap, 1 mm above its tail's top, is not a
+    side)."""
+    lo, hi = 20.0, 12.0
+    corners = [[sx * w, sy * w, z] for z, w in ((0.0, lo), (40.0, hi)) for sx in (-1, 1) for sy in (-1, 1)]
+    skin = trimesh.convex.convex_hull(np.array(corners))
+    ends = np.array([[0.0, 0.0, 35.0], [10.5, 0.0, 35.0]])
+    wall_at = lambda z: lo + (hi - lo) * z / 40.0  # noqa: E731
+    assert wall_at(35.0) - 10.5 > 2.0 > wall_at(39.0) - 10.5  # clear where it ends, not just under the cut
+    clear = routing._tails_clear(ends, np.array([0, 0, 40.0]), np.array([0, 0, 1.0]), 1.0, skin, 2.0)
+    assert clear.tolist() == [True, False]
+
+
 def test_rings_are_sparse_where_the_route_runs_straight_and_dense_where_it_bends():
     straight = np.c_[np.linspace(0, 50, 101), np.zeros(101), np.zeros(101)]
     th = np.linspace(0, np.pi / 2, 60)[1:]
