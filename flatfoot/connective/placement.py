@@ -5,6 +5,7 @@ plug."""
 from __future__ import annotations
 
 import dataclasses
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -293,13 +294,16 @@ def _band_attempts(name, kind, a, b, n, width, thickness, toward, placer: _Place
     Each rises from its patch along ``n``, runs along a shortest path through the free soft tissue
     (``routing.route_between``) and comes down onto the other patch along ``-n``; a detour longer than the table's
     length bound is refused, and so, before it is routed, is a pair of patches farther apart than the bound. Yields
-    the attempts lazily (the candidate search costs time)."""
+    the attempts lazily (the candidate search costs time); after all of them, the same with risers twice as high
+    (issue 39: the short morph's fascia slip 4 crossed its toe's phalanx in 5–7 faces 1.5–6 mm before its end, where
+    the tube's straight last piece comes down onto the patch from a route running along the toe)."""
     p, scale = placer.p, placer.scale
     xa, xb = placer.bones[a].vertices, placer.bones[b].vertices
     basis = np.vstack([placer.axes.long, placer.axes.medial, placer.axes.up])
-    for r_mm in dict.fromkeys((np.sqrt(width * thickness / np.pi), thickness / 2)):
+    radii = dict.fromkeys((np.sqrt(width * thickness / np.pi), thickness / 2))
+    for rise, r_mm in itertools.product((1.0, 2.0), radii):
         r = r_mm * scale
-        lift = r + 2 * p.clearance_mm * scale
+        lift = rise * (r + 2 * p.clearance_mm * scale)
         clear = 2 * r + 2 * p.clearance_mm * scale
         ca, cb = placer.candidates(a, n, clear), placer.candidates(b, n, clear)
         # the riser (radius r, up to lift along n) keeps r + clearance from everything beside it, too

@@ -511,6 +511,36 @@ def test_a_round_band_goes_over_a_wall_on_the_joint_and_lands_on_both_bones():
     assert s.length_mm > 2 * 6.0  # up and down the wall at least
 
 
+def test_a_round_bands_last_attempts_rise_twice_as_high_from_their_patches(monkeypatch):
+    """After every attempt of both radii, a round band is tried again with risers twice as high (issue 39: the short
+    morph's fascia slip 4 came down onto its toe across the bone beside the patch): the routes of the second round
+    start and end 2 × (r + 2 clearance) above their patches, the first round's at 1 ×."""
+    bones = {k: trimesh.Trimesh(*v) for k, v in _two_blocks().items()}
+    axes = frame.FootAxes(np.zeros(3), np.array([0.0, 0, 1]), np.array([1.0, 0, 0]), np.array([0.0, 1, 0]))
+    p = connective.ConnectiveParams()
+    placer = placement._Placer(bones, trimesh.creation.box(extents=[80, 50, 60]), axes, attachments.Obstacles(bones),
+                               p, 1.0)
+    heights = []
+
+    def route_between(start, end, r, *args):
+        heights.append((round(float(start[2]) - 5.0, 9), round(float(end[2]) - 5.0, 9), r))
+        raise routing.RouteError("recorded")
+
+    monkeypatch.setattr(routing, "route_between", route_between)
+    attempts = list(placement._band_attempts("test_band", "ligament", "a", "b", np.array([0, 0, 1.0]), 6.0, 2.0,
+                                             None, placer, 60.0))
+    for make in attempts:
+        with pytest.raises(ValueError, match="recorded"):
+            make()
+    radii = sorted({r for _, _, r in heights})
+    assert len(radii) == 2 and np.isclose(radii[1], np.sqrt(6 * 2 / np.pi)) and np.isclose(radii[0], 1.0)
+    half = len(heights) // 2
+    assert len(heights) == 2 * half and half > 0
+    for k, (up_a, up_b, r) in enumerate(heights):
+        rise = 1.0 if k < half else 2.0
+        assert np.isclose(up_a, rise * (r + 2 * p.clearance_mm)) and np.isclose(up_b, up_a)
+
+
 def test_a_band_between_patches_farther_apart_than_its_bound_is_refused_before_it_is_routed(monkeypatch):
     """A round band's centre line runs from one patch's outline centre to the other's, so it is at least the
     straight line between them long: with a bound below that, no route is searched, and the error gives the
