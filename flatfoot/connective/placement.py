@@ -255,7 +255,7 @@ def _fascia(row, placer: _Placer, shape: str = "strap") -> Structure:
     if shape == "band":
         return placer.first_clean(name, _band_attempts(name, "fascia", a, b, n, float(row.width_mm),
                                                        float(row.thickness_mm), None, placer,
-                                                       float(row.length_max_mm)))
+                                                       float(row.length_max_mm), rises=(1.0, 2.0)))
     t = float(row.thickness_mm) * scale
     clear = t + 2 * p.clearance_mm * scale
     ca, cb = placer.candidates(a, n, clear), placer.candidates(b, n, clear)
@@ -288,20 +288,24 @@ def _fascia(row, placer: _Placer, shape: str = "strap") -> Structure:
     return placer.first_clean(name, [attempt(int(oa[i]), int(ob[j])) for i, j in pairs[:p.attempts]])
 
 
-def _band_attempts(name, kind, a, b, n, width, thickness, toward, placer: _Placer, max_length_mm: float):
+def _band_attempts(name, kind, a, b, n, width, thickness, toward, placer: _Placer, max_length_mm: float,
+                   rises: tuple[float, ...] = (1.0,)):
     """Placements of a ligament or fascia band as a round band (``tube`` between two patches), for where no strap
     is clean: first with the strap's cross-section (radius √(width·thickness/π)), then with radius thickness/2.
     Each rises from its patch along ``n``, runs along a shortest path through the free soft tissue
     (``routing.route_between``) and comes down onto the other patch along ``-n``; a detour longer than the table's
     length bound is refused, and so, before it is routed, is a pair of patches farther apart than the bound. Yields
-    the attempts lazily (the candidate search costs time); after all of them, the same with risers twice as high
-    (issue 39: the short morph's fascia slip 4 crossed its toe's phalanx in 5–7 faces 1.5–6 mm before its end, where
-    the tube's straight last piece comes down onto the patch from a route running along the toe)."""
+    the attempts lazily (the candidate search costs time). ``rises``: the riser heights in units of r + 2 clearance,
+    each a round of both radii; a fascia band, which has no shape after the round band, is tried with (1, 2) (issue
+    39: the short morph's fascia slip 4 crossed its toe's phalanx in 5–7 faces 1.5–6 mm before its end, where the
+    tube's straight last piece comes down onto the patch from a route running along the toe). A ligament keeps one
+    round: it goes on to a thinned strap and a rim plug, which a second round would pre-empt on the feet placed
+    before."""
     p, scale = placer.p, placer.scale
     xa, xb = placer.bones[a].vertices, placer.bones[b].vertices
     basis = np.vstack([placer.axes.long, placer.axes.medial, placer.axes.up])
     radii = dict.fromkeys((np.sqrt(width * thickness / np.pi), thickness / 2))
-    for rise, r_mm in itertools.product((1.0, 2.0), radii):
+    for rise, r_mm in itertools.product(rises, radii):
         r = r_mm * scale
         lift = rise * (r + 2 * p.clearance_mm * scale)
         clear = 2 * r + 2 * p.clearance_mm * scale

@@ -512,9 +512,10 @@ def test_a_round_band_goes_over_a_wall_on_the_joint_and_lands_on_both_bones():
 
 
 def test_a_round_bands_last_attempts_rise_twice_as_high_from_their_patches(monkeypatch):
-    """After every attempt of both radii, a round band is tried again with risers twice as high (issue 39: the short
-    morph's fascia slip 4 came down onto its toe across the bone beside the patch): the routes of the second round
-    start and end 2 × (r + 2 clearance) above their patches, the first round's at 1 ×."""
+    """A fascia band's round bands, after every attempt of both radii, are tried again with risers twice as high
+    (issue 39: the short morph's fascia slip 4 came down onto its toe across the bone beside the patch): the routes of
+    the second round start and end 2 × (r + 2 clearance) above their patches, the first round's at 1 ×. A ligament's
+    (``rises`` left as it is) have the first round only."""
     bones = {k: trimesh.Trimesh(*v) for k, v in _two_blocks().items()}
     axes = frame.FootAxes(np.zeros(3), np.array([0.0, 0, 1]), np.array([1.0, 0, 0]), np.array([0.0, 1, 0]))
     p = connective.ConnectiveParams()
@@ -527,11 +528,16 @@ def test_a_round_bands_last_attempts_rise_twice_as_high_from_their_patches(monke
         raise routing.RouteError("recorded")
 
     monkeypatch.setattr(routing, "route_between", route_between)
-    attempts = list(placement._band_attempts("test_band", "ligament", "a", "b", np.array([0, 0, 1.0]), 6.0, 2.0,
-                                             None, placer, 60.0))
-    for make in attempts:
+    args = ("test_band", "fascia", "a", "b", np.array([0, 0, 1.0]), 6.0, 2.0, None, placer, 60.0)
+    for make in placement._band_attempts(*args):
         with pytest.raises(ValueError, match="recorded"):
             make()
+    one_round = list(heights)
+    heights.clear()
+    for make in placement._band_attempts(*args, rises=(1.0, 2.0)):
+        with pytest.raises(ValueError, match="recorded"):
+            make()
+    assert heights[:len(one_round)] == one_round and len(heights) == 2 * len(one_round)
     radii = sorted({r for _, _, r in heights})
     assert len(radii) == 2 and np.isclose(radii[1], np.sqrt(6 * 2 / np.pi)) and np.isclose(radii[0], 1.0)
     half = len(heights) // 2
