@@ -114,7 +114,7 @@ def decimate_within(meshes: dict[str, trimesh.Trimesh], budget: dict[str, int], 
 
     ``fix(name, mesh)`` returns the simplified surface made usable (e.g. with self-intersections cut out
     and re-closed) or None when it cannot be; such a surface is redone with ``grow``
-    × more nodes, and so is one whose faces cross another surface's but the donor's (exact test, issue 39: the
+    × more nodes, and so is one whose faces cross another's (the donor's aside; exact test, issue 39: the
     posed morph's cuboid and lateral cuneiform, apart after the joint-gap carving, crossed in 2 + 2 faces after
     their simplification at the ci profile, which the vertex-moving gap repair after it does not see), and one
     farther than ``max_hausdorff_mm`` from its source — the latter only while
