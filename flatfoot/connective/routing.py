@@ -22,6 +22,7 @@ from scipy.spatial import cKDTree
 
 from flatfoot.geometry import levelset, proximity
 from flatfoot.geometry.intersect import box_meets
+from flatfoot.surfaces import shank
 
 
 class RouteError(ValueError):
@@ -430,8 +431,8 @@ def _tails_clear(ends: np.ndarray, cut_point: np.ndarray, cut_normal: np.ndarray
     rise = -end_depth - (ends - cut_point) @ cut_normal
     s = np.linspace(0.0, 1.0, samples + 1)[1:]
     pts = ends[:, None, :] + (rise[:, None] * s[None, :])[:, :, None] * cut_normal
-    on_cut = (np.abs((skin.vertices - cut_point) @ cut_normal) < 1e-6)[skin.faces].all(axis=1)  # mm
-    sides = trimesh.Trimesh(skin.vertices, skin.faces[~on_cut], process=False)
+    cap = shank.cap_faces(skin, cut_normal, float(cut_point @ cut_normal))
+    sides = trimesh.Trimesh(skin.vertices, np.delete(skin.faces, cap, axis=0), process=False)
     d = proximity.unsigned_distance(pts.reshape(-1, 3), sides).reshape(len(ends), samples)
     return d.min(axis=1) >= clearance
 

@@ -81,7 +81,7 @@ def cap_overlap_mm2(cut: "ShankCut") -> float:
     """
     env, up = cut.skin, cut.plane_normal
     level = cut.plane_point @ up
-    faces = env.faces[_cap_faces(env, up, level)]
+    faces = env.faces[cap_faces(env, up, level)]
     e1, e2 = _plane_basis(up)
     uv = np.c_[env.vertices @ e1, env.vertices @ e2]
     tris = [Polygon(uv[f]) for f in faces]
@@ -96,7 +96,8 @@ def _plane_basis(up: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return e1, np.cross(up, e1)
 
 
-def _cap_faces(mesh: trimesh.Trimesh, normal: np.ndarray, level: float, tol: float = 1e-6) -> np.ndarray:
+def cap_faces(mesh: trimesh.Trimesh, normal: np.ndarray, level: float, tol: float = 1e-6) -> np.ndarray:
+    """Indices of the faces of ``mesh`` whose three vertices lie within ``tol`` (mm) of the plane x·normal = level."""
     on = np.abs(mesh.vertices @ normal - level) < tol
     return np.flatnonzero(on[mesh.faces].all(axis=1))
 
@@ -134,7 +135,7 @@ def cut_shank(tibia: trimesh.Trimesh, fibula: trimesh.Trimesh, skin: trimesh.Tri
     e2 = np.cross(up, e1)
     rings, cap_nodes = [below.vertices[outer]], {}
     for name, mesh in bones.items():
-        cap = _cap_faces(mesh, up, level)
+        cap = cap_faces(mesh, up, level)
         bl = boundary_loops(mesh.faces[cap])
         if len(bl) != 1:
             raise SurfaceError(f"shank cut: the {name}'s cross-section has {len(bl)} outlines; move the cut height")
@@ -152,7 +153,7 @@ def cut_shank(tibia: trimesh.Trimesh, fibula: trimesh.Trimesh, skin: trimesh.Tri
     tri[normal_z < 0] = tri[normal_z < 0][:, ::-1]  # cap faces point up, out of the soft tissue
     # closed envelope: skin below + annulus + the bone caps (shared outline vertices)
     parts = [below, trimesh.Trimesh(pts, tri, process=False)]
-    parts += [trimesh.Trimesh(m.vertices, m.faces[_cap_faces(m, up, level)], process=False) for m in bones.values()]
+    parts += [trimesh.Trimesh(m.vertices, m.faces[cap_faces(m, up, level)], process=False) for m in bones.values()]
     envelope = trimesh.util.concatenate(parts)
     envelope.merge_vertices(digits_vertex=9)
     envelope.remove_unreferenced_vertices()
